@@ -1,0 +1,60 @@
+# pursuit — developer entry points. Every target creates .venv on first use.
+PY        ?= python3
+VENV      ?= .venv
+BIN       := $(VENV)/bin
+BENCHVENV ?= .venv-bench
+STAMP     := $(VENV)/.installed
+DEMO_OUT  ?= demo-output
+PYTEST_ARGS ?=
+export OMP_NUM_THREADS ?= 2
+
+.PHONY: install test test-slow test-all demo check lint format bench bench-env bench-train clean
+
+$(STAMP): pyproject.toml
+	$(PY) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q -e '.[dev]'
+	touch $(STAMP)
+
+install: $(STAMP)  ## create .venv with the package and its test dependencies
+
+test: $(STAMP)  ## the default test suite (fast; slow tests excluded)
+	$(BIN)/python -m pytest -m "not slow" $(PYTEST_ARGS)
+
+test-slow: $(STAMP)  ## only the slow tests (learning, memory, fault injection); CI runs them too
+	$(BIN)/python -m pytest -m slow $(PYTEST_ARGS); rc=$$?; [ $$rc -eq 5 ] && exit 0; exit $$rc
+
+test-all: $(STAMP)
+	$(BIN)/python -m pytest $(PYTEST_ARGS)
+
+demo: $(STAMP)  ## the main job on an embedded default; prints where its outputs went
+	$(BIN)/pursuit demo --out $(DEMO_OUT)
+
+lint: $(STAMP)
+	$(BIN)/ruff check src tests benchmarks
+	$(BIN)/ruff format --check src tests benchmarks
+
+format: $(STAMP)
+	$(BIN)/ruff format src tests benchmarks
+	$(BIN)/ruff check --fix src tests benchmarks
+
+check: lint $(STAMP)  ## ruff (lint + format check), mypy and the fast tests
+	$(BIN)/mypy
+	$(BIN)/python -m pytest -m "not slow" -q $(PYTEST_ARGS)
+
+$(BENCHVENV)/.installed: pyproject.toml benchmarks/requirements.txt
+	$(PY) -m venv $(BENCHVENV)
+	$(BENCHVENV)/bin/python -m pip install -q --upgrade pip
+	$(BENCHVENV)/bin/python -m pip install -q -e . -r benchmarks/requirements.txt
+	touch $@
+
+bench: bench-env bench-train  ## side-by-side benchmarks against the peers (separate venv)
+
+bench-env: $(BENCHVENV)/.installed
+	$(BENCHVENV)/bin/python benchmarks/env_throughput.py
+
+bench-train: $(BENCHVENV)/.installed
+	$(BENCHVENV)/bin/python benchmarks/train_throughput.py
+
+clean:
+	rm -rf $(VENV) $(BENCHVENV) build dist src/*.egg-info .pytest_cache .mypy_cache .ruff_cache

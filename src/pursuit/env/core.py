@@ -1,0 +1,276 @@
+"""reset and step of a batch of games, composed from the kernels; pure functions.
+
+``reset(p, s, mask) -> (s', obs)`` and ``step(p, s, actions) -> (s', out)`` never modify
+their inputs. Inside, one compiled loop runs over the env axis (parallel over cores for
+large batches); each env's update is a sequence of the per-env kernels of
+``dynamics``, ``sensors``, ``rewards``, ``observe`` and ``spawn``. Finished envs are reset
+in the same pass (auto-reset is a mask, not a Python branch): ``out.next_obs`` is the
+true pre-reset next observation, ``out.obs`` the one to act on next.
+"""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any, NamedTuple
+
+import numpy as np
+from numba import njit
+
+from pursuit.env.dynamics import integrate_agent, move_obstacles_env
+from pursuit.env.observe import observe_env
+from pursuit.env.params import EnvParams
+from pursuit.env.rewards import events_env, rewards_env
+from pursuit.env.rng import normal
+from pursuit.env.sensors import readings_agent
+from pursuit.env.spawn import spawn_agents_env, spawn_obstacles_env
+from pursuit.env.state import EnvState, copy_state
+
+PARALLEL_MIN_ENVS = 256  # below this, thread start-up costs more than it saves
+
+
+class StepOut(NamedTuple):
+    """What one batched step returns. E envs, N agents (P pursuers, V evaders)."""
+
+    obs: dict[str, np.ndarray]  # observation to act on next (reset envs: first obs)
+    next_obs: dict[str, np.ndarray]  # true next observation, before any reset
+    reward: np.ndarray  # (E, N) float32
+    terminated: np.ndarray  # (E,) bool
+    truncated: np.ndarray  # (E,) bool
+    in_range: np.ndarray  # (E, P) bool, pursuer within attack range of an evader
+    caught_by: np.ndarray  # (E, V) int64, pursuers within attack range of each evader
+    collided: np.ndarray  # (E, N) bool, inside an obstacle
+    unsafe: np.ndarray  # (E, N) bool, a teammate closer than dis_safe
+    episode: dict[str, np.ndarray]  # end-of-episode accumulators, valid where done
+
+    @property
+    def done(self) -> np.ndarray:
+        return self.terminated | self.truncated
+
+
+class SpawnError(RuntimeError):
+    """The scenario's geometry left no room to place an obstacle or an agent."""
+
+
+# --------------------------------------------------------------------------- per env
+@njit(cache=True)
+def _noise_obs(rng: np.ndarray, o: np.ndarray, sigma: float, n_reads: int, sense: float) -> None:
+    """Gaussian noise on every component; readings stay in [0, L]."""
+    m = o.shape[0]
+    for c in range(m):
+        o[c] += sigma * normal(rng)
+        if c >= m - n_reads:
+            o[c] = min(max(o[c], 0.0), sense)
+
+
+@njit(cache=True)
+def _observe(p: EnvParams, pos, vel, head, obst, rng, out_p, out_e) -> None:  # noqa: ANN001
+    n = pos.shape[0]
+    n_r = p.ray_angles.shape[0]
+    reads = np.empty((n, n_r))
+    for i in range(n):
+        readings_agent(pos[i, 0], pos[i, 1], head[i], obst, p.ray_angles, p.sense[i],
+                       p.see_walls, p.half, reads[i])  # fmt: skip
+    observe_env(pos, vel, reads, p.n_p, out_p, out_e)
+    if p.obs_noise > 0.0:
+        for i in range(n):
+            o = out_p[i] if i < p.n_p else out_e[i - p.n_p]
+            _noise_obs(rng, o, p.obs_noise, n_r, p.sense[i])
+
+
+@njit(cache=True)
+def _reset_env(p: EnvParams, s: EnvState, e: int) -> bool:
+    """Start a new episode in env e (in place on the state's arrays)."""
+    rng = s.rng[e : e + 1]
+    ok = True
+    if p.has_fixed_obst:
+        s.obst[e] = p.fixed_obst
+        s.obst_vel[e] = 0.0
+    else:
+        ok = spawn_obstacles_env(rng, p.n_o, p.half, p.r_min, p.r_max, p.obst_speed,
+                                 p.spawn_tries, s.obst[e], s.obst_vel[e])  # fmt: skip
+    if ok:
+        ok = spawn_agents_env(rng, p.n_p, p.half, s.obst[e], p.spawn_margin, p.attack,
+                              p.spawn_tries, p.fixed_pos, p.fixed_pos_mask, p.fixed_head,
+                              p.fixed_head_mask, s.pos[e], s.heading[e])  # fmt: skip
+    s.vel[e] = 0.0
+    s.t[e] = 0
+    s.ep_return[e] = 0.0
+    s.ep_capture_events[e] = 0
+    s.ep_first_capture[e] = 0
+    s.ep_collision_steps[e] = 0
+    return ok
+
+
+@njit(cache=True)
+def _step_env(p: EnvParams, s: EnvState, e: int, act, o, ev) -> None:  # noqa: ANN001
+    """Advance env e one step in place; fill its row of the outputs ``o`` and ``ev``."""
+    obs_p, obs_e, nobs_p, nobs_e, rew, term, trunc, fin = o
+    in_range, caught_by, collided, unsafe, nearest, failed = ev
+    rng = s.rng[e : e + 1]
+    n = s.pos.shape[1]
+    for i in range(n):
+        fx, fy = act[e, i, 0], act[e, i, 1]
+        if p.act_noise > 0.0:
+            fx = min(max(fx + p.act_noise * normal(rng), -1.0), 1.0)
+            fy = min(max(fy + p.act_noise * normal(rng), -1.0), 1.0)
+        out = integrate_agent(s.pos[e, i, 0], s.pos[e, i, 1], s.vel[e, i, 0], s.vel[e, i, 1],
+                              s.heading[e, i], fx, fy, p.amax[i], p.vmax[i], p.dt, p.half)  # fmt: skip
+        s.pos[e, i, 0], s.pos[e, i, 1], s.vel[e, i, 0], s.vel[e, i, 1], s.heading[e, i] = out
+    if p.obst_speed > 0.0 and not p.has_fixed_obst:
+        move_obstacles_env(s.obst[e], s.obst_vel[e], p.dt, p.half)
+    events_env(s.pos[e], s.obst[e], p.n_p, p.attack, p.dis_safe, nearest[e], in_range[e],
+               caught_by[e], collided[e], unsafe[e])  # fmt: skip
+    r = np.empty(n)
+    rewards_env(nearest[e], in_range[e], caught_by[e], collided[e], unsafe[e],
+                p.beta1, p.beta2, p.beta3, r)  # fmt: skip
+    s.t[e] += 1
+    captures = 0
+    for i in range(n):
+        rew[e, i] = r[i]
+        s.ep_return[e, i] += r[i]
+        s.ep_collision_steps[e, i] += collided[e, i]
+    for i in range(p.n_p):
+        captures += in_range[e, i]
+    s.ep_capture_events[e] += captures
+    if captures > 0 and s.ep_first_capture[e] == 0:
+        s.ep_first_capture[e] = s.t[e]
+    term[e] = (p.term_capture and captures > 0) or (p.term_collision and collided[e].any())
+    trunc[e] = (not term[e]) and s.t[e] >= p.max_steps
+    _observe(p, s.pos[e], s.vel[e], s.heading[e], s.obst[e], rng, nobs_p[e], nobs_e[e])
+    if term[e] or trunc[e]:
+        ret, cap_ev, first, coll, length = fin
+        ret[e] = s.ep_return[e]
+        cap_ev[e], first[e], length[e] = s.ep_capture_events[e], s.ep_first_capture[e], s.t[e]
+        coll[e] = s.ep_collision_steps[e]
+        failed[e] = not _reset_env(p, s, e)
+        _observe(p, s.pos[e], s.vel[e], s.heading[e], s.obst[e], rng, obs_p[e], obs_e[e])
+    else:
+        obs_p[e] = nobs_p[e]
+        obs_e[e] = nobs_e[e]
+
+
+# --------------------------------------------------------------------------- batched
+@njit(cache=True, nogil=True)
+def _reset_loop(p, s, mask, obs_p, obs_e, failed):  # noqa: ANN001, ANN202
+    for e in range(mask.shape[0]):
+        if mask[e]:
+            failed[e] = not _reset_env(p, s, e)
+        _observe(p, s.pos[e], s.vel[e], s.heading[e], s.obst[e], s.rng[e : e + 1],
+                 obs_p[e], obs_e[e])  # fmt: skip
+
+
+@njit(cache=True, nogil=True)
+def _step_loop(p, s, act, o, ev):  # noqa: ANN001, ANN202
+    for e in range(act.shape[0]):
+        _step_env(p, s, e, act, o, ev)
+
+
+_POOL: ThreadPoolExecutor | None = None
+
+
+def num_threads() -> int:
+    """Worker threads for large batches: ``PURSUIT_NUM_THREADS`` or the number of cores."""
+    return max(1, int(os.environ.get("PURSUIT_NUM_THREADS", os.cpu_count() or 1)))
+
+
+def _sliced(tree: Any, a: int, b: int) -> Any:
+    """The env rows a:b of every array in a (nested) tuple; views, so writes land in place."""
+    if isinstance(tree, np.ndarray):
+        return tree[a:b]
+    if isinstance(tree, EnvState):
+        return EnvState(*(x[a:b] for x in tree))
+    return tuple(_sliced(x, a, b) for x in tree)
+
+
+def _run(kernel: Any, p: EnvParams, *args: Any) -> None:
+    """Run ``kernel(p, *args)`` over the env axis; in chunks on threads for large batches.
+
+    The compiled kernels release the GIL, and envs are independent, so chunks run in
+    parallel and give results identical to one pass.
+    """
+    global _POOL
+    e_n = args[0].pos.shape[0]
+    k = min(num_threads(), e_n // PARALLEL_MIN_ENVS)
+    if k <= 1:
+        kernel(p, *args)
+        return
+    if _POOL is None or _POOL._max_workers < k:
+        _POOL = ThreadPoolExecutor(max_workers=k, thread_name_prefix="pursuit-env")
+    bounds = np.linspace(0, e_n, k + 1).astype(int)
+    futures = [_POOL.submit(kernel, p, *_sliced(args, a, b)) for a, b in zip(bounds, bounds[1:])]
+    for f in futures:
+        f.result()
+
+
+def _obs_buffers(p: EnvParams, num_envs: int) -> tuple[np.ndarray, np.ndarray]:
+    n_r = p.ray_angles.shape[0]
+    d_p = 4 + 2 * (p.n_p - 1) + 2 * p.n_e + n_r
+    d_e = 4 + 2 * (p.n_e - 1) + 2 * p.n_p + n_r
+    f4 = np.float32
+    return np.empty((num_envs, p.n_p, d_p), f4), np.empty((num_envs, p.n_e, d_e), f4)
+
+
+def _obs_dict(obs_p: np.ndarray, obs_e: np.ndarray) -> dict[str, np.ndarray]:
+    return {"pursuer": obs_p, "evader": obs_e}
+
+
+def _raise_spawn(p: EnvParams, failed: np.ndarray) -> None:
+    if failed.any():
+        raise SpawnError(
+            f"could not place every obstacle and agent in env {int(np.argmax(failed))} after "
+            f"{p.spawn_tries} tries each (spawn_tries): arena_size={2 * p.half:g} km, "
+            f"num_obstacles={p.n_o}, obstacle_radius=({p.r_min:g}, {p.r_max:g}) km, "
+            f"spawn_margin={p.spawn_margin:g} km, pursuer.attack_range={p.attack:g} km. "
+            "Use a larger arena, fewer or smaller obstacles, or a smaller margin."
+        )
+
+
+def reset(p: EnvParams, s: EnvState, mask: np.ndarray | None = None) -> tuple[EnvState, dict]:
+    """New episodes in the envs where ``mask`` (E,) is True (all if None).
+
+    The RNG streams in ``s.rng`` must be seeded (see :func:`pursuit.env.rng.env_keys`).
+    Returns the new state and the observations of every env.
+    """
+    s2 = copy_state(s)
+    e_n = s.num_envs
+    mask = np.ones(e_n, dtype=np.bool_) if mask is None else np.asarray(mask, dtype=np.bool_)
+    obs_p, obs_e = _obs_buffers(p, e_n)
+    failed = np.zeros(e_n, dtype=np.bool_)
+    _run(_reset_loop, p, s2, mask, obs_p, obs_e, failed)
+    _raise_spawn(p, failed)
+    return s2, _obs_dict(obs_p, obs_e)
+
+
+def step(p: EnvParams, s: EnvState, actions: np.ndarray) -> tuple[EnvState, StepOut]:
+    """Advance every env one step with force commands ``actions`` (E, N, 2) in [-1, 1]."""
+    s2 = copy_state(s)
+    e_n, n = s.pos.shape[0], s.pos.shape[1]
+    obs_p, obs_e = _obs_buffers(p, e_n)
+    nobs_p, nobs_e = np.empty_like(obs_p), np.empty_like(obs_e)
+    rew = np.empty((e_n, n), np.float32)
+    term, trunc = np.zeros(e_n, np.bool_), np.zeros(e_n, np.bool_)
+    fin = (np.zeros((e_n, n)), np.zeros(e_n, np.int64), np.zeros(e_n, np.int64),
+           np.zeros((e_n, n), np.int64), np.zeros(e_n, np.int64))  # fmt: skip
+    ev = (np.zeros((e_n, p.n_p), np.bool_), np.zeros((e_n, p.n_e), np.int64),
+          np.zeros((e_n, n), np.bool_), np.zeros((e_n, n), np.bool_), np.empty((e_n, n)),
+          np.zeros(e_n, np.bool_))  # fmt: skip
+    act = np.ascontiguousarray(actions, dtype=np.float64)
+    _run(_step_loop, p, s2, act, (obs_p, obs_e, nobs_p, nobs_e, rew, term, trunc, fin), ev)
+    _raise_spawn(p, ev[5])
+    ret, cap_ev, first, coll, length = fin
+    episode = {"return": ret, "capture_events": cap_ev, "first_capture_step": first,
+               "collision_steps": coll, "length": length}  # fmt: skip
+    out = StepOut(
+        obs=_obs_dict(obs_p, obs_e),
+        next_obs=_obs_dict(nobs_p, nobs_e),
+        reward=rew,
+        terminated=term,
+        truncated=trunc,
+        in_range=ev[0],
+        caught_by=ev[1],
+        collided=ev[2],
+        unsafe=ev[3],
+        episode=episode,
+    )
+    return s2, out

@@ -1,0 +1,114 @@
+"""The stateful shell around the pure batched kernels: ``VecEnv`` and ``make_vec_env``."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium
+import numpy as np
+
+from pursuit.config import ScenarioConfig, load_scenario
+from pursuit.env import core
+from pursuit.env.params import make_params
+from pursuit.env.rng import env_keys
+from pursuit.env.state import EnvState, empty_state
+
+MAX_ENVS = 1 << 20
+
+
+class ActionError(ValueError):
+    """Actions of the wrong shape, non-finite, or outside [-1, 1]."""
+
+
+def check_actions(actions: Any, num_envs: int, names: tuple[str, ...]) -> np.ndarray:
+    """Return ``actions`` as a float64 (E, N, 2) array, or raise ActionError saying what is wrong."""
+    a = np.asarray(actions, dtype=np.float64)
+    want = (num_envs, len(names), 2)
+    if a.shape != want:
+        raise ActionError(
+            f"actions: shape {a.shape}, expected {want} (envs, agents {', '.join(names)}, force x/y)"
+        )
+    bad = ~np.isfinite(a).all(axis=-1) | (np.abs(a) > 1.0 + 1e-6).any(axis=-1)
+    if bad.any():
+        e, i = (int(v) for v in np.argwhere(bad)[0])
+        raise ActionError(
+            f"actions[env {e}, {names[i]}] = {a[e, i].tolist()}: each force component must be "
+            "a finite number in [-1, 1]"
+        )
+    return np.clip(a, -1.0, 1.0)
+
+
+class VecEnv:
+    """E independent games stepped together; finished games restart automatically.
+
+    Agents are ordered pursuers first, then evaders (``agent_names``). Observations are a
+    dict of per-team arrays ``{"pursuer": (E, P, Dp), "evader": (E, V, Dv)}`` float32 in the
+    paper's units; actions one (E, N, 2) array of force commands in [-1, 1].
+    """
+
+    def __init__(self, config: ScenarioConfig, num_envs: int = 1, seed: int | None = 0) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)):
+            raise ValueError(f"num_envs: expected an integer, got {num_envs!r}")
+        if not 1 <= num_envs <= MAX_ENVS:
+            raise ValueError(f"num_envs: {num_envs} out of range; allowed [1, {MAX_ENVS}]")
+        self.config = config
+        self.params = make_params(config)
+        self.num_envs = int(num_envs)
+        self.agent_names = config.agent_names
+        self.num_agents = config.num_agents
+        self.team_sizes = {"pursuer": config.num_pursuers, "evader": config.num_evaders}
+        self.obs_dims = {"pursuer": config.pursuer_obs_dim, "evader": config.evader_obs_dim}
+        self.action_dim = 2
+        self.action_space = gymnasium.spaces.Box(-1.0, 1.0, (2,), np.float32)
+        self.observation_spaces = {t: observation_space(config, t) for t in self.team_sizes}
+        self._seed = 0 if seed is None else int(seed)
+        self.state: EnvState = empty_state(self.num_envs, self.num_agents, config.n_obstacles)
+        self.obs: dict[str, np.ndarray] | None = None
+
+    def reset(self, seed: int | None = None) -> dict[str, np.ndarray]:
+        """Start every env anew; ``seed`` (if given) reseeds the per-env streams."""
+        if seed is not None or not self.state.rng.any():
+            self._seed = self._seed if seed is None else int(seed)
+            self.state = self.state._replace(rng=env_keys(self._seed, self.num_envs))
+        self.state, self.obs = core.reset(self.params, self.state)
+        return self.obs
+
+    def step(self, actions: Any) -> core.StepOut:
+        """Apply (E, N, 2) force commands; returns :class:`pursuit.env.core.StepOut`."""
+        if self.obs is None:
+            raise RuntimeError("VecEnv.step() before reset(): call reset() first")
+        a = check_actions(actions, self.num_envs, self.agent_names)
+        self.state, out = core.step(self.params, self.state, a)
+        self.obs = out.obs
+        return out
+
+    def __repr__(self) -> str:
+        c = self.config
+        return (f"VecEnv(num_envs={self.num_envs}, pursuers={c.num_pursuers}, "
+                f"evaders={c.num_evaders}, obstacles={c.n_obstacles})")  # fmt: skip
+
+
+def observation_space(config: ScenarioConfig, team: str) -> gymnasium.spaces.Box:
+    """Box of one agent's observation (Eq 19/20): bounds from the arena, speeds and L."""
+    h, cfg = config.half, getattr(config, team)
+    n_own = config.num_pursuers if team == "pursuer" else config.num_evaders
+    n_other = config.num_evaders if team == "pursuer" else config.num_pursuers
+    n_rel = 2 * (n_own - 1 + n_other)
+    # With observation noise any value is possible; without, these bounds are exact.
+    wide = config.obs_noise_std > 0
+    v, big = (np.inf, np.inf) if wide else (cfg.max_speed, 2 * h)
+    lo = [-v, -v, -h if not wide else -np.inf, -h if not wide else -np.inf]
+    lo += [-big] * n_rel + [0.0] * config.sensor_rays
+    hi = [v, v, h if not wide else np.inf, h if not wide else np.inf]
+    hi += [big] * n_rel + [cfg.detect_range] * config.sensor_rays
+    return gymnasium.spaces.Box(np.array(lo, np.float32), np.array(hi, np.float32), dtype=np.float32)
+
+
+def make_vec_env(
+    scenario: str | ScenarioConfig | dict = "paper", num_envs: int = 1, seed: int | None = 0, **overrides: Any
+) -> VecEnv:
+    """A batch of ``num_envs`` games of a preset, TOML file, mapping or config, with overrides.
+
+    >>> env = make_vec_env("paper", num_envs=64, seed=0, obstacle_speed=0.05)
+    """
+    return VecEnv(load_scenario(scenario, **overrides), num_envs=num_envs, seed=seed)

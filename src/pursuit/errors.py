@@ -1,0 +1,49 @@
+"""Exceptions users can meet, and the CLI's documented exit codes."""
+
+from __future__ import annotations
+
+from pursuit.config import ConfigError
+from pursuit.env.core import SpawnError
+from pursuit.env.vector import ActionError
+
+EXIT_OK = 0
+EXIT_INTERNAL = 1  # a bug: please report it with the traceback (PURSUIT_DEBUG=1)
+EXIT_USAGE = 2  # bad input: configuration, command line, actions, unplaceable geometry
+EXIT_CHECKPOINT = 3  # a checkpoint is corrupt, of a newer format, or incompatible
+EXIT_NUMERIC = 4  # training stopped on a NaN/inf; the last good checkpoint is kept
+EXIT_INTERRUPTED = 75  # stopped by SIGINT/SIGTERM after saving: resumable with --resume
+
+
+class UsageError(ValueError):
+    """Bad command-line input that is not a config field (paths, run folders, names)."""
+
+
+class CheckpointError(RuntimeError):
+    """A checkpoint cannot be used: corrupt, missing, of a newer format, or incompatible."""
+
+
+class NumericalError(RuntimeError):
+    """A non-finite value appeared in training; says where it came from."""
+
+
+class Interrupted(Exception):
+    """Training was stopped by a signal after a checkpoint was written."""
+
+
+EXIT_CODES: tuple[tuple[type[BaseException], int], ...] = (
+    (ConfigError, EXIT_USAGE),
+    (UsageError, EXIT_USAGE),
+    (SpawnError, EXIT_USAGE),
+    (ActionError, EXIT_USAGE),
+    (CheckpointError, EXIT_CHECKPOINT),
+    (NumericalError, EXIT_NUMERIC),
+    (Interrupted, EXIT_INTERRUPTED),
+)
+
+
+def exit_code(exc: BaseException) -> int | None:
+    """The documented exit code for a user-facing error, None for a bug."""
+    for cls, code in EXIT_CODES:
+        if isinstance(exc, cls):
+            return code
+    return None
