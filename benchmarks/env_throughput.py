@@ -42,7 +42,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import platform
 import resource
@@ -234,8 +233,8 @@ def make_vmas(num_envs: int, seed: int) -> tuple[Callable[[], Runner], dict[str,
         spaces = [env.get_agent_action_space(a) for a in env.agents]
         block = [
             [
-                torch.as_tensor(sp.low) + torch.rand(num_envs, 2, generator=gen)
-                * torch.as_tensor(sp.high - sp.low)
+                torch.as_tensor(sp.low)
+                + torch.rand(num_envs, 2, generator=gen) * torch.as_tensor(sp.high - sp.low)
                 for sp in spaces
             ]
             for _ in range(EPISODE_STEPS)
@@ -342,9 +341,7 @@ def run_worker(args: argparse.Namespace) -> dict[str, Any]:
         elif peer == "jaxmarl":
             modes = [("jaxmarl", lambda: make_jaxmarl(num_envs, args.seed, scan=False))]
             if not args.no_scan:
-                modes.append(
-                    ("jaxmarl_scan", lambda: make_jaxmarl(num_envs, args.seed, scan=True))
-                )
+                modes.append(("jaxmarl_scan", lambda: make_jaxmarl(num_envs, args.seed, scan=True)))
         else:
             raise ValueError(f"unknown peer {peer!r}")
         result["measurements"] = []
@@ -532,7 +529,6 @@ def run_parent(args: argparse.Namespace) -> int:
         order = ("pursuit", "mpe2", "vmas", "jaxmarl", "jaxmarl_scan")
         return (r["E"], order.index(r["peer"]))
 
-    rows = [r for r in rows if r["E"] in sizes or r["peer"] == "mpe2" and r["E"] == 1]
     rows.sort(key=key)
     print()
     print(f"{'peer':<14}{'E':>6}  {'agent-steps/s':>14}  {'spread (min-max)':<20}{'note'}")
@@ -595,9 +591,7 @@ def run_parent(args: argparse.Namespace) -> int:
         "results": [
             {k: v for k, v in r.items() if k != "name"} for r in rows if r["measured_E"] == r["E"]
         ],
-        "workers": [
-            {k: v for k, v in rec.items() if k != "measurements"} for rec in records
-        ],
+        "workers": [{k: v for k, v in rec.items() if k != "measurements"} for rec in records],
         "ratios": ratios,
         "pursuit_rss_mb_E4096": rss["rss_mb"] if rss is not None else None,
         "pursuit_rss_abs_mb_E4096": rss["rss_abs_mb"] if rss is not None else None,

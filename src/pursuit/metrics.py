@@ -1,0 +1,49 @@
+"""Per-episode metrics of SPEC §5, computed from a batched step's end-of-episode accumulators."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pursuit.env.core import StepOut
+
+#: Columns of one episode's metrics row, in file order.
+EPISODE_COLUMNS = (
+    "return_pursuers",  # mean over pursuers of their undiscounted returns
+    "return_evaders",  # mean over evaders
+    "first_capture_step",  # 1-based step of the first capture; NaN when none
+    "capture_events",  # Σ_steps Σ_pursuers 1[pursuer within attack range of an evader]
+    "success",  # 1 when any capture happened
+    "collision_steps_pursuers",  # Σ over pursuers of steps spent inside an obstacle
+    "collision_steps_evaders",
+    "collided_pursuers",  # 1 when some pursuer entered an obstacle during the episode
+    "collided_evaders",
+    "length",  # steps in the episode
+)
+
+
+def episode_metrics(out: StepOut, num_pursuers: int) -> dict[str, np.ndarray]:
+    """Metrics of the episodes that ended in this step, one entry per finished env.
+
+    Returns a dict of 1-D arrays (length = number of finished envs, in env order), keyed
+    by :data:`EPISODE_COLUMNS`, plus ``env`` (which env each row came from).
+    """
+    done = np.flatnonzero(out.terminated | out.truncated)
+    ep = out.episode
+    ret = ep["return"][done]
+    coll = ep["collision_steps"][done]
+    first = ep["first_capture_step"][done].astype(np.float64)
+    first[first == 0] = np.nan
+    p = num_pursuers
+    return {
+        "env": done,
+        "return_pursuers": ret[:, :p].mean(axis=1),
+        "return_evaders": ret[:, p:].mean(axis=1),
+        "first_capture_step": first,
+        "capture_events": ep["capture_events"][done].astype(np.int64),
+        "success": (ep["first_capture_step"][done] > 0).astype(np.int64),
+        "collision_steps_pursuers": coll[:, :p].sum(axis=1),
+        "collision_steps_evaders": coll[:, p:].sum(axis=1),
+        "collided_pursuers": (coll[:, :p].sum(axis=1) > 0).astype(np.int64),
+        "collided_evaders": (coll[:, p:].sum(axis=1) > 0).astype(np.int64),
+        "length": ep["length"][done].astype(np.int64),
+    }
