@@ -1,0 +1,87 @@
+"""One critic loss (Eq 14/27 with the target of Eq 15/28) and one actor loss (Eq 16 /
+Algorithm 2 line 15), shared by all three algorithms; the variant enters through the view
+and the optional adversarial perturbation."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from pursuit.algos.networks import BatchedMLP
+from pursuit.algos.perturbations import adversarial_actions
+from pursuit.algos.views import View, critic_input, with_own
+
+
+@dataclass
+class TeamBatch:
+    """A minibatch as seen by one team of n agents (indices ``idx`` among N).
+
+    obs (B, n, D) and next_obs: the team's scaled observations; x, x_next (B, Dx): every
+    agent's scaled observation concatenated; act (B, N, 2) the stored joint action;
+    next_act (B, N, 2) every agent's target action μ'_j(s'_j); rew (n, B); not_term (B,).
+    """
+
+    obs: torch.Tensor
+    next_obs: torch.Tensor
+    x: torch.Tensor
+    x_next: torch.Tensor
+    act: torch.Tensor
+    next_act: torch.Tensor
+    rew: torch.Tensor
+    not_term: torch.Tensor
+
+
+def critic_target(
+    critic_t: BatchedMLP, view: View, b: TeamBatch, idx: torch.Tensor, gamma: float,
+    eps: torch.Tensor | None,
+) -> torch.Tensor:  # fmt: skip
+    """(n, B) y_k = r_k + γ (1 − term) Q'_k(x', a*), Eq 15 / Eq 28.
+
+    a* = the target actions, with the other agents' moved down Q'_k's gradient when
+    ``eps`` is given (adversarial learning, Eq 30–32).
+    """
+    n = idx.shape[0]
+    A = b.next_act.unsqueeze(0).expand(n, -1, -1, -1)
+
+    def q_next(a: torch.Tensor) -> torch.Tensor:
+        return critic_t(critic_input(view, b.next_obs, b.x_next, a, idx))
+
+    if eps is not None:
+        A = adversarial_actions(q_next, A, eps)
+    with torch.no_grad():
+        return b.rew + gamma * b.not_term.unsqueeze(0) * q_next(A).squeeze(-1)
+
+
+def critic_loss(
+    critic: BatchedMLP, view: View, b: TeamBatch, idx: torch.Tensor, y: torch.Tensor
+) -> torch.Tensor:
+    """(n,) per-agent mean squared TD error, Eq 14 / Eq 27, at the stored actions."""
+    n = idx.shape[0]
+    A = b.act.unsqueeze(0).expand(n, -1, -1, -1)
+    q = critic(critic_input(view, b.obs, b.x, A, idx)).squeeze(-1)
+    return (y - q).pow(2).mean(dim=1)
+
+
+def actor_loss(
+    actor: BatchedMLP, critic: BatchedMLP, view: View, b: TeamBatch, idx: torch.Tensor,
+    eps: torch.Tensor | None, action_reg: float,
+) -> torch.Tensor:  # fmt: skip
+    """(n,) per-agent −Q_k(x, a) with a_k = μ_k(s_k) and the others' stored actions.
+
+    With ``eps``, the others' actions are first moved down ∇_{a_j} Q_k at (x, a) — the
+    perturbation of Algorithm 2 line 15 — while a_k stays unperturbed and differentiable.
+    ``action_reg`` penalises the pre-tanh output (openai/maddpg's regulariser).
+    """
+    n = idx.shape[0]
+    pre = actor.pre_activation(b.obs.transpose(0, 1))  # (n, B, 2)
+    mu = torch.tanh(pre)
+    A = b.act.unsqueeze(0).expand(n, -1, -1, -1)
+
+    def q(a: torch.Tensor) -> torch.Tensor:
+        return critic(critic_input(view, b.obs, b.x, a, idx))
+
+    if eps is not None:
+        A = adversarial_actions(q, with_own(A, mu.detach(), idx), eps)
+    value = q(with_own(A, mu, idx)).squeeze(-1)
+    return -value.mean(dim=1) + action_reg * pre.pow(2).mean(dim=(1, 2))

@@ -1,0 +1,80 @@
+"""Networks batched over the agents of a team: one weight tensor (N, in, out) per layer.
+
+All N agents' MLPs run as one batched matmul (``torch.baddbmm``): no Python loop over
+agents. Agent n's slice is exactly an ordinary ``nn.Linear`` stack with the same init.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import torch
+from torch import nn
+
+
+class BatchedLinear(nn.Module):
+    """N independent affine maps: (N, B, in) → (N, B, out). Init as ``nn.Linear``."""
+
+    def __init__(self, n: int, d_in: int, d_out: int, generator: torch.Generator | None = None) -> None:
+        super().__init__()
+        bound = 1.0 / math.sqrt(d_in)  # nn.Linear's kaiming_uniform(a=√5) = U(±1/√in)
+        w = (torch.rand(n, d_in, d_out, generator=generator) * 2 - 1) * bound
+        b = (torch.rand(n, 1, d_out, generator=generator) * 2 - 1) * bound
+        self.weight = nn.Parameter(w)
+        self.bias = nn.Parameter(b)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.baddbmm(self.bias, x, self.weight)
+
+
+class BatchedMLP(nn.Module):
+    """N MLPs in → hidden… → out with ReLU between layers and an optional tanh output."""
+
+    def __init__(
+        self,
+        n: int,
+        d_in: int,
+        hidden: Sequence[int],
+        d_out: int,
+        tanh_out: bool = False,
+        generator: torch.Generator | None = None,
+    ) -> None:
+        super().__init__()
+        dims = [d_in, *hidden, d_out]
+        self.layers = nn.ModuleList(
+            BatchedLinear(n, a, b, generator) for a, b in zip(dims[:-1], dims[1:])
+        )
+        self.n, self.d_in, self.d_out, self.tanh_out = n, d_in, d_out, tanh_out
+
+    def pre_activation(self, x: torch.Tensor) -> torch.Tensor:
+        """(N, B, in) → (N, B, out), before the output nonlinearity."""
+        for layer in self.layers[:-1]:
+            x = torch.relu(layer(x))
+        return self.layers[-1](x)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        y = self.pre_activation(x)
+        return torch.tanh(y) if self.tanh_out else y
+
+
+def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
+    """Eq 13: θ' ← τ θ + (1 − τ) θ', in place on every parameter."""
+    with torch.no_grad():
+        t_params = list(target.parameters())
+        s_params = list(source.parameters())
+        torch._foreach_lerp_(t_params, s_params, tau)
+
+
+def clip_grad_norm_per_agent(params: Sequence[torch.Tensor], max_norm: float) -> torch.Tensor:
+    """Clip each agent's gradient to ``max_norm`` (openai/maddpg clips per network).
+
+    Every parameter has the agent axis first; returns the (N,) norms before clipping.
+    """
+    grads = [p.grad for p in params if p.grad is not None]
+    sq = torch.stack([g.reshape(g.shape[0], -1).pow(2).sum(1) for g in grads]).sum(0)
+    norms = sq.sqrt()
+    scale = (max_norm / (norms + 1e-6)).clamp(max=1.0)
+    for g in grads:
+        g.mul_(scale.view(-1, *([1] * (g.dim() - 1))))
+    return norms

@@ -1,0 +1,192 @@
+"""Learner, training and run configuration (SPEC §4, Table 2), frozen and validated.
+
+A run is one scenario, one player per team (a learner or a scripted policy), the learner
+hyper-parameters shared by both teams, and the training schedule. ``RunConfig`` loads from
+TOML presets (``presets/runs/*.toml``) or files, with overrides, through the same
+validation as the scenario: unknown keys and out-of-range values raise ``ConfigError``.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any, Literal
+
+from pursuit.config import (
+    POSITIVE,
+    UNIT_OPEN_CLOSED,
+    Bound,
+    ConfigError,
+    ScenarioConfig,
+    _deep_merge,
+    build,
+    load_scenario,
+    read_toml,
+    spec,
+)
+
+Algo = Literal["imddpg", "maddpg", "a2maddpg"]
+Player = Literal["imddpg", "maddpg", "a2maddpg", "greedy", "flee", "still", "random"]
+ALGOS: tuple[str, ...] = ("imddpg", "maddpg", "a2maddpg")
+SCRIPTED: tuple[str, ...] = ("greedy", "flee", "still", "random")
+
+
+@dataclass(frozen=True)
+class AlgoSpec:
+    """An algorithm as a composition: what the critic sees, and which A2 parts are on."""
+
+    view: Literal["local", "joint"]
+    state_attack: bool
+    adversarial: bool
+
+
+ALGO_SPECS: Mapping[str, AlgoSpec] = {
+    "imddpg": AlgoSpec("local", False, False),
+    "maddpg": AlgoSpec("joint", False, False),
+    "a2maddpg": AlgoSpec("joint", True, True),
+}
+
+
+@dataclass(frozen=True)
+class LearnerConfig:
+    """Hyper-parameters of every learned team (Table 2 and SPEC §4)."""
+
+    hidden: tuple[int, ...] = spec((64, 64), Bound(1, 4096), "hidden layer widths, actor and critic")
+    actor_lr: float = spec(0.01, Bound(0.0, 10.0, lo_open=True), "Adam learning rate, actor")
+    critic_lr: float = spec(0.01, Bound(0.0, 10.0, lo_open=True), "Adam learning rate, critic")
+    gamma: float = spec(0.95, UNIT_OPEN_CLOSED, "discount factor γ")
+    tau: float = spec(0.01, UNIT_OPEN_CLOSED, "soft target update rate τ")
+    grad_clip: float = spec(0.5, POSITIVE, "gradient-norm clip per agent network")
+    action_reg: float = spec(1e-3, Bound(0.0, None), "penalty on the actor's pre-tanh output²")
+    exploration_std: float = spec(0.1, Bound(0.0, None), "Gaussian action noise σ")
+    scale_obs: bool = spec(True, None, "scale observations by arena half-size, v_max and L")
+    attack_candidates: int = spec(8, Bound(1, 1024), "state attack: noisy copies N_a")
+    attack_std: float = spec(0.05, Bound(0.0, None), "state attack: σ_s in scaled units")
+    adv_eps_teammates: float = spec(0.01, Bound(0.0, None), "adversarial step ε for teammates")
+    adv_eps_opponents: float = spec(0.01, Bound(0.0, None), "adversarial step ε for opponents")
+    adv_targets: Literal["all", "teammates", "opponents"] = spec("all", None, "whom to perturb")
+    state_attack: bool | None = spec(None, None, "override the algorithm's state attack")
+    adversarial: bool | None = spec(None, None, "override the algorithm's adversarial learning")
+
+    def algo_spec(self, algo: str) -> AlgoSpec:
+        """The algorithm's composition, with this config's overrides applied."""
+        base = ALGO_SPECS[algo]
+        sa = base.state_attack if self.state_attack is None else self.state_attack
+        adv = base.adversarial if self.adversarial is None else self.adversarial
+        if adv and base.view == "local":
+            raise ConfigError("learner.adversarial", f"needs a joint critic; {algo} has a local one")
+        return AlgoSpec(base.view, sa, adv)
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """The schedule: SPEC §4's openai/maddpg cadence by default."""
+
+    episodes: int = spec(50_000, Bound(1, 10**9), "episodes to train")
+    num_envs: int = spec(50, Bound(1, 65_536), "parallel envs (speed, not the schedule)")
+    seed: int = spec(0, Bound(0, 2**63 - 1), "run seed; every generator derives from it")
+    buffer_size: int = spec(100_000, Bound(1, 10**9), "replay capacity, joint transitions")
+    batch_size: int = spec(1024, Bound(1, 10**7), "minibatch size")
+    update_every: int = spec(100, Bound(1, 10**9), "env steps (over all envs) per update round")
+    warmup: int | None = spec(None, Bound(1, 10**10), "transitions before updates (None: batch × T)")
+    checkpoint_every: int = spec(1000, Bound(1, 10**9), "episodes between checkpoints")
+    keep_checkpoints: int = spec(2, Bound(1, 1000), "checkpoints kept on disk")
+    log_every: int = spec(100, Bound(1, 10**9), "episodes between TensorBoard/progress updates")
+    device: str = spec("cpu", None, "torch device: cpu, cuda, cuda:1, …")
+    threads: int = spec(0, Bound(0, 1024), "torch CPU threads (0: all cores)")
+
+    def __post_init__(self) -> None:
+        if self.batch_size > self.buffer_size:
+            raise ConfigError(
+                "batch_size", f"{self.batch_size} exceeds buffer_size {self.buffer_size}; allowed [1, buffer_size]"
+            )
+        if self.warmup is not None and self.warmup > self.buffer_size:
+            raise ConfigError("warmup", f"{self.warmup} exceeds buffer_size {self.buffer_size}")
+        if self.warmup is not None and self.warmup < self.batch_size:
+            raise ConfigError("warmup", f"{self.warmup} is below batch_size {self.batch_size}")
+        dev = self.device
+        if not (dev == "cpu" or dev == "cuda" or dev.startswith("cuda:") or dev == "mps"):
+            raise ConfigError("device", f"{dev!r} is not a torch device; use cpu, cuda or cuda:N")
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """One training run: world, players, learner, schedule."""
+
+    scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
+    pursuers: Player = spec("maddpg", None, "algorithm or scripted policy of the pursuers")
+    evaders: Player = spec("maddpg", None, "algorithm or scripted policy of the evaders")
+    learner: LearnerConfig = field(default_factory=LearnerConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+
+    def __post_init__(self) -> None:
+        for team in ("pursuers", "evaders"):
+            algo = getattr(self, team)
+            if algo in ALGOS:
+                try:
+                    self.learner.algo_spec(algo)
+                except ConfigError as exc:
+                    raise ConfigError(team, exc.message) from None
+        warm = self.warmup
+        if warm > self.train.buffer_size:
+            raise ConfigError(
+                "train.warmup", f"batch × T = {warm} exceeds buffer_size {self.train.buffer_size}; set train.warmup"
+            )
+
+    @property
+    def warmup(self) -> int:
+        """Transitions in the buffer before the first update (openai: batch × T)."""
+        t = self.train
+        return t.warmup if t.warmup is not None else t.batch_size * self.scenario.max_steps
+
+    def player(self, team: str) -> str:
+        return self.pursuers if team == "pursuer" else self.evaders
+
+
+def run_preset_names() -> list[str]:
+    files = resources.files("pursuit") / "presets" / "runs"
+    return sorted(p.name.removesuffix(".toml") for p in files.iterdir() if p.name.endswith(".toml"))
+
+
+def _run_preset(name: str) -> dict[str, Any]:
+    import difflib
+
+    names = run_preset_names()
+    if name not in names:
+        near = difflib.get_close_matches(name, names, n=1)
+        hint = f"; did you mean {near[0]!r}?" if near else ""
+        raise ConfigError("preset", f"unknown preset {name!r}{hint} (presets: {', '.join(names)})")
+    return tomllib.loads((resources.files("pursuit") / "presets" / "runs" / f"{name}.toml").read_text())
+
+
+def load_run(
+    preset: str | None = "paper",
+    config_file: str | Path | None = None,
+    overrides: Mapping[str, Any] | None = None,
+) -> RunConfig:
+    """Resolve a run config: preset, then a TOML file, then overrides (each deeper wins).
+
+    The scenario table may name a scenario preset: ``scenario = "exp3"`` or
+    ``[scenario] preset = "exp3"`` plus fields.
+    """
+    data: dict[str, Any] = _run_preset(preset) if preset else {}
+    if config_file is not None:
+        data = _deep_merge(data, read_toml(config_file))
+    data = _deep_merge(data, dict(overrides or {}))
+    scen = data.pop("scenario", {})
+    if isinstance(scen, str):
+        scen = {"preset": scen}
+    scen = dict(scen)
+    base = scen.pop("preset", "paper")
+    scenario = _scenario(base, scen)
+    return build(RunConfig, {**data, "scenario": scenario})
+
+
+def _scenario(base: str, fields: dict[str, Any]) -> ScenarioConfig:
+    try:
+        return load_scenario(base, **fields)
+    except ConfigError as exc:
+        raise ConfigError(f"scenario.{exc.path}" if exc.path else "scenario", exc.message) from None
