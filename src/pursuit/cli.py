@@ -77,6 +77,67 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
     return 0
 
 
+def _run_overrides(args: argparse.Namespace) -> dict[str, Any]:
+    """CLI flags → a nested override dict for :func:`pursuit.runconfig.load_run`."""
+    ov = parse_overrides(args.set)
+    for flag, key in (("pursuers", None), ("evaders", None)):
+        if getattr(args, flag) is not None:
+            ov[flag] = getattr(args, flag)
+    train = ov.setdefault("train", {})
+    for flag in ("episodes", "seed", "num_envs", "device"):
+        if getattr(args, flag) is not None:
+            train[flag] = getattr(args, flag)
+    if args.scenario is not None:
+        scen = ov.setdefault("scenario", {})
+        if isinstance(scen, dict):
+            scen.setdefault("preset", args.scenario)
+    return ov
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    from pursuit.runconfig import load_run
+    from pursuit.train import train
+
+    run = load_run(args.preset, args.config, _run_overrides(args))
+    resume: bool | str = {"no": False, "yes": True, "auto": "auto"}[args.resume]
+    res = train(run, Path(args.run_dir), resume=resume, overwrite=args.overwrite,
+                progress=not args.no_progress)  # fmt: skip
+    print(f"trained {res.episodes} episodes ({res.updates} update rounds, {res.env_steps:,} env "
+          f"steps) in {res.seconds:.1f} s")  # fmt: skip
+    print(f"run folder: {res.run_dir}  (metrics.csv, checkpoints/, tb/, config.toml)")
+    return 0
+
+
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    import json
+
+    from pursuit.evaluate import evaluate
+
+    res = evaluate(args.pursuers_from, args.evaders_from, scenario=args.scenario,
+                   episodes=args.episodes, seed=args.seed, overrides=parse_overrides(args.set),
+                   progress=not args.no_progress)  # fmt: skip
+    s = res.summary
+    print(f"{s['episodes']} episodes, pursuers {s['pursuers']} vs evaders {s['evaders']}, seed {s['seed']}")
+    for key in ("success_rate", "first_capture_step", "capture_events", "return_pursuers",
+                "return_evaders", "collision_rate_pursuers", "collision_rate_evaders"):  # fmt: skip
+        v = s[key]
+        print(f"  {key:24s} {v['mean']:9.3f}  [{v['lo']:.3f}, {v['hi']:.3f}]  (n={v['n']})")
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(s, indent=2))
+        print(f"summary written to {args.json}")
+    return 0
+
+
+def _cmd_render(args: argparse.Namespace) -> int:
+    from pursuit.render import render_players
+
+    render_players(args.pursuers_from, args.evaders_from, scenario=args.scenario,
+                   overrides=parse_overrides(args.set), seed=args.seed, out=Path(args.out),
+                   animate=not args.no_animation)  # fmt: skip
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from pursuit import __version__
 
@@ -98,6 +159,46 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="rollout-output")
     p.add_argument("--no-animation", action="store_true", help="skip the GIF")
     p.set_defaults(handler=_cmd_rollout)
+
+    p = sub.add_parser("train", help="train one algorithm per team; writes a run folder",
+                       description="Train pursuers and evaders (an algorithm or a scripted "
+                       "policy per team). Precedence: --preset < --config < --set < flags.")  # fmt: skip
+    p.add_argument("--pursuers", help="imddpg | maddpg | a2maddpg | greedy | flee | still | random")
+    p.add_argument("--evaders", help="imddpg | maddpg | a2maddpg | greedy | flee | still | random")
+    p.add_argument("--preset", default="paper", help="smoke | quick | paper (default: paper)")
+    p.add_argument("--config", help="a run TOML file (tables: scenario, learner, train)")
+    p.add_argument("--scenario", help="scenario preset or TOML file (default: the preset's)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override, e.g. --set learner.gamma=0.9 --set scenario.num_obstacles=3")  # fmt: skip
+    p.add_argument("--episodes", type=int)
+    p.add_argument("--seed", type=int)
+    p.add_argument("--num-envs", type=int, dest="num_envs")
+    p.add_argument("--device", help="cpu | cuda | cuda:N")
+    p.add_argument("--run-dir", required=True, help="the run folder to create (or resume)")
+    p.add_argument("--resume", nargs="?", const="yes", default="no", choices=["no", "yes", "auto"],
+                   help="continue the run in --run-dir; 'auto' falls back to the newest valid "
+                   "checkpoint if the newest is damaged")  # fmt: skip
+    p.add_argument("--overwrite", action="store_true", help="delete the run in --run-dir first")
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(handler=_cmd_train)
+
+    for name, helptext in (("evaluate", "evaluate players on paired random episodes (95 % CIs)"),
+                           ("render", "draw one episode of two players: PNG + GIF")):  # fmt: skip
+        p = sub.add_parser(name, help=helptext)
+        p.add_argument("--pursuers-from", required=True, help="run folder or scripted policy name")
+        p.add_argument("--evaders-from", required=True, help="run folder or scripted policy name")
+        p.add_argument("--scenario", help="scenario preset or TOML (default: the training one)")
+        p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+        p.add_argument("--seed", type=int, default=0)
+        if name == "evaluate":
+            p.add_argument("--episodes", type=int, default=1000)
+            p.add_argument("--json", help="write the summary as JSON here")
+            p.add_argument("--no-progress", action="store_true")
+            p.set_defaults(handler=_cmd_evaluate)
+        else:
+            p.add_argument("--out", default="render-output")
+            p.add_argument("--no-animation", action="store_true")
+            p.set_defaults(handler=_cmd_render)
     return parser
 
 
