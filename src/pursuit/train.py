@@ -182,10 +182,10 @@ class Trainer:
     def update(self, n: int) -> None:
         for _ in range(n):
             batch = self.buffer.sample(self.run.train.batch_size)
-            stats = self.learner.update(batch)
-            bad = [k for k, v in stats.items() if not torch.isfinite(v).all()]
-            if bad:
-                raise NumericalError(_diagnose(bad, batch, self.learner, self.last_ckpt))
+            try:
+                stats = self.learner.update(batch)
+            except NumericalError as exc:
+                raise NumericalError(_diagnose(str(exc), batch, self.learner, self.last_ckpt)) from None
             self.last_stats = stats
             self.c.updates += 1
 
@@ -277,15 +277,16 @@ def _where_nonfinite(reward: np.ndarray, obs: dict[str, np.ndarray], names: tupl
     return "non-finite environment output"
 
 
-def _diagnose(bad: list[str], batch: dict[str, np.ndarray], learner: Learner, ckpt: Path | None) -> str:
+def _diagnose(where: str, batch: dict[str, np.ndarray], learner: Learner, ckpt: Path | None) -> str:
     """Say where a non-finite loss came from: the data, a network's weights, or divergence."""
-    where = ", ".join(bad)
     keep = f"; the last good checkpoint {ckpt} is kept" if ckpt else "; no checkpoint was written"
     for k, v in batch.items():
         if v.dtype.kind == "f" and not np.isfinite(v).all():
             return f"non-finite {where}: the sampled batch holds non-finite {k!r}{keep}"
     for t, team in learner.teams.items():
-        for name, p in team.named_parameters():
+        # Critics first: a bad critic weight poisons the actor's loss, not the reverse.
+        params = sorted(team.named_parameters(), key=lambda kv: not kv[0].startswith("critic."))
+        for name, p in params:
             if not torch.isfinite(p).all():
                 return f"non-finite {where}: {t} parameter {name!r} is not finite{keep}"
     return (f"non-finite {where}: training diverged (learning rate too high? actor_lr="

@@ -19,6 +19,7 @@ from pursuit.algos.networks import BatchedMLP, clip_grad_norm_per_agent, soft_up
 from pursuit.algos.perturbations import perturbation_eps, state_attack
 from pursuit.algos.views import critic_input, critic_input_dim, with_own
 from pursuit.config import ScenarioConfig
+from pursuit.errors import NumericalError
 from pursuit.runconfig import ALGOS, AlgoSpec, RunConfig
 
 TEAMS = ("pursuer", "evader")
@@ -40,6 +41,12 @@ def obs_scale(cfg: ScenarioConfig, team: str, enabled: bool = True) -> np.ndarra
     s[:2] = 1.0 / t.max_speed
     s[dim - cfg.sensor_rays :] = 1.0 / t.detect_range
     return s.astype(np.float32)
+
+
+def _check_finite(loss: torch.Tensor, name: str) -> None:
+    """Stop before a non-finite loss reaches any weight (one host sync per loss)."""
+    if not bool(torch.isfinite(loss).all()):
+        raise NumericalError(name)
 
 
 class TeamLearner(nn.Module):
@@ -194,11 +201,13 @@ class Learner:
             opt_a, opt_c = self.optim[t]
             y = critic_target(team.critic_target, team.spec.view, b, team.idx, lc.gamma, eps)
             lc_k = critic_loss(team.critic, team.spec.view, b, team.idx, y)
+            _check_finite(lc_k, f"{t}/critic_loss")
             opt_c.zero_grad(set_to_none=True)
             lc_k.sum().backward()
             clip_grad_norm_per_agent(list(team.critic.parameters()), lc.grad_clip)
             opt_c.step()
             la_k = actor_loss(team.actor, team.critic, team.spec.view, b, team.idx, eps, lc.action_reg)
+            _check_finite(la_k, f"{t}/actor_loss")
             params = list(team.actor.parameters())
             for p, g in zip(params, torch.autograd.grad(la_k.sum(), params)):
                 p.grad = g

@@ -1,0 +1,149 @@
+"""Training runs: determinism, exact resume (episode boundary and mid-episode), run folders,
+numerical faults, the stored state under the state attack."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from pursuit import checkpoint
+from pursuit.errors import CheckpointError, NumericalError, UsageError
+from pursuit.runconfig import load_run
+from pursuit.train import Trainer, train
+
+SMALL = {"episodes": 40, "num_envs": 10, "batch_size": 32, "buffer_size": 2000, "warmup": 200,
+         "checkpoint_every": 20, "log_every": 10, "threads": 1}  # fmt: skip
+
+
+def _run(algo: str = "a2maddpg", evaders: str = "maddpg", **train_kw):
+    return load_run("smoke", overrides={"pursuers": algo, "evaders": evaders,
+                                        "train": {**SMALL, **train_kw}})  # fmt: skip
+
+
+def _final_hash(res) -> dict:
+    return json.loads((res.checkpoint / "manifest.json").read_text())["content_sha256"]
+
+
+@pytest.mark.parametrize("algo", ["imddpg", "maddpg", "a2maddpg"])
+def test_same_seed_identical_different_seed_differs(tmp_path: Path, algo: str) -> None:
+    a = train(_run(algo), tmp_path / "a", progress=False)
+    b = train(_run(algo), tmp_path / "b", progress=False)
+    c = train(_run(algo, seed=1), tmp_path / "c", progress=False)
+    assert _final_hash(a) == _final_hash(b)
+    assert (tmp_path / "a/metrics.csv").read_bytes() == (tmp_path / "b/metrics.csv").read_bytes()
+    assert _final_hash(a)["state.pt"] != _final_hash(c)["state.pt"]
+    assert a.updates > 0
+
+
+def test_resume_at_episode_boundary_equals_straight_run(tmp_path: Path) -> None:
+    straight = train(_run(), tmp_path / "s", progress=False)
+    train(_run(episodes=20), tmp_path / "r", progress=False)
+    resumed = train(_run(), tmp_path / "r", resume=True, progress=False)
+    assert _final_hash(straight) == _final_hash(resumed)
+    assert (tmp_path / "s/metrics.csv").read_bytes() == (tmp_path / "r/metrics.csv").read_bytes()
+
+
+def test_resume_mid_episode_equals_straight_run(tmp_path: Path) -> None:
+    straight = train(_run(), tmp_path / "s", progress=False)
+    t = Trainer(_run(), tmp_path / "m", progress=False)
+    for _ in range(37):  # 37 vec steps: mid-episode (T = 50), after the warm-up
+        before = t.c.env_steps
+        t.collect()
+        t.update(t.updates_due(before))
+    assert t.env.state.t[0] not in (0, 50) and t.c.updates > 0
+    t.save()
+    t.metrics.close()
+    resumed = train(_run(), tmp_path / "m", resume=True, progress=False)
+    assert _final_hash(straight) == _final_hash(resumed)
+    assert (tmp_path / "s/metrics.csv").read_bytes() == (tmp_path / "m/metrics.csv").read_bytes()
+
+
+def test_run_dir_refuses_a_different_run(tmp_path: Path) -> None:
+    train(_run(episodes=10), tmp_path / "x", progress=False)
+    with pytest.raises(UsageError, match="pursuers: a2maddpg → maddpg"):
+        train(_run("maddpg", episodes=10), tmp_path / "x", progress=False)
+    with pytest.raises(UsageError, match="--resume"):
+        train(_run(episodes=10), tmp_path / "x", progress=False)
+    with pytest.raises(CheckpointError, match="learner.gamma"):
+        run = load_run("smoke", overrides={"pursuers": "a2maddpg", "learner": {"gamma": 0.9},
+                                           "train": {**SMALL, "episodes": 10}})  # fmt: skip
+        train(run, tmp_path / "x", resume=True, progress=False)
+    train(_run("maddpg", episodes=10), tmp_path / "x", overwrite=True, progress=False)
+
+
+def test_nan_weight_is_caught_and_last_checkpoint_kept(tmp_path: Path) -> None:
+    t = Trainer(_run(), tmp_path / "n", progress=False)
+    for _ in range(25):
+        before = t.c.env_steps
+        t.collect()
+        t.update(t.updates_due(before))
+    good = t.save()
+    with torch.no_grad():
+        t.learner.teams["pursuer"].critic.layers[0].weight[1, 0, 0] = float("nan")
+    with pytest.raises(NumericalError, match="pursuer parameter 'critic.layers.0.weight'"):
+        for _ in range(12):  # an update round is due every 10 vec steps
+            before = t.c.env_steps
+            t.collect()
+            t.update(t.updates_due(before))
+    checkpoint.verify(good)
+    assert checkpoint.list_checkpoints(tmp_path / "n/checkpoints")[-1] == good
+
+
+def test_nan_reward_from_env_is_caught(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    t = Trainer(_run(), tmp_path / "r", progress=False)
+    real_step = t.env.step
+
+    def bad_step(a):
+        out = real_step(a)
+        out.reward[2, 1] = np.nan
+        return out
+
+    monkeypatch.setattr(t.env, "step", bad_step)
+    with pytest.raises(NumericalError, match=r"reward nan from the environment \(env 2, pursuer_1\)"):
+        t.collect()
+
+
+def test_state_attack_never_touches_the_stored_state(tmp_path: Path) -> None:
+    t = Trainer(_run(), tmp_path / "sa", progress=False)
+    for _ in range(10):
+        t.collect()
+    obs_before = {k: v.copy() for k, v in t.obs.items()}
+    t.collect()
+    e = t.env.num_envs
+    last = slice(t.buffer.ptr - e, t.buffer.ptr)
+    np.testing.assert_array_equal(t.buffer.data["obs_pursuer"][last], obs_before["pursuer"])
+    np.testing.assert_array_equal(t.buffer.data["obs_evader"][last], obs_before["evader"])
+
+
+def test_state_attack_changes_actions_only_when_on() -> None:
+    from pursuit.algos.learner import Learner
+    from pursuit.env.vector import VecEnv
+
+    run_on, run_off = _run(), _run(algo="maddpg")
+    env = VecEnv(run_on.scenario, 8, seed=0)
+    obs = env.reset()
+    a_on = Learner(run_on, seed=0)
+    a_off = Learner(run_off, seed=0)
+    # Same init and noise streams: only the attack differs.
+    act_on = a_on.act(obs, explore=True)
+    act_off = a_off.act(obs, explore=True)
+    assert not np.allclose(act_on[:, :3], act_off[:, :3])
+    np.testing.assert_array_equal(a_on.act(obs), a_off.act(obs))  # evaluation never attacks
+
+
+def test_buffer_too_large_is_refused_before_allocation() -> None:
+    from pursuit.buffer import ReplayBuffer
+
+    with pytest.raises(UsageError, match=r"train.buffer_size: .* MiB"):
+        ReplayBuffer(10**11, {"pursuer": (3, 15), "evader": (1, 15)}, 4)
+
+
+def test_buffer_estimate_matches_allocation() -> None:
+    from pursuit.buffer import ReplayBuffer
+
+    shapes = {"pursuer": (3, 15), "evader": (1, 15)}
+    buf = ReplayBuffer(10_000, shapes, 4)
+    est = ReplayBuffer.estimate_bytes(10_000, shapes, 4)
+    assert abs(est - buf.nbytes) / buf.nbytes < 0.10
