@@ -1,0 +1,114 @@
+"""``pursuit demo``: the main job on an embedded default, in well under a minute on 2 cores.
+
+Until the learners exist the job is the scripted baselines: one episode of greedy
+pursuers against a fleeing evader in the ``paper`` scenario (figure and GIF) and at the
+fixed start of Experiment 3 (Table 5, figure), then greedy and random pursuers against
+a fleeing evader over the same random starts, with 95 % confidence intervals.
+
+Outputs, under ``out``::
+
+    summary.md, summary.json        the evaluation table
+    rollout-paper/                  trajectory.png, episode.gif, trajectory.npz, metrics.json
+    rollout-exp3/                   trajectory.png, trajectory.npz, metrics.json
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+from tqdm.auto import tqdm
+
+from pursuit.evaluate import evaluate
+from pursuit.render import render_scripted
+
+__all__ = ["run_demo", "summary_markdown"]
+
+EVAL_EPISODES = 200
+EVAL_PURSUERS = ("greedy", "random")
+EVADERS = "flee"
+SCENARIO = "paper"
+
+
+def _finite(x: Any) -> Any:
+    """``x`` with every NaN / inf float replaced by None (JSON has no NaN)."""
+    if isinstance(x, dict):
+        return {k: _finite(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_finite(v) for v in x]
+    return None if isinstance(x, float) and not math.isfinite(x) else x
+
+
+def _fmt(c: dict[str, Any], digits: int = 2) -> str:
+    """``mean [lo, hi]`` of a :func:`pursuit.evaluate.mean_ci` / ``wilson_ci`` record."""
+    mean, lo, hi = (c.get(k) for k in ("mean", "lo", "hi"))
+    if mean is None:
+        return "—"
+    if lo is None or hi is None:
+        return f"{mean:.{digits}f}"
+    return f"{mean:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"
+
+
+def summary_markdown(summary: dict[str, Any]) -> str:
+    """The evaluation as a Markdown table (means with 95 % CIs in brackets)."""
+    lines = [
+        f"# Scripted baselines: pursuers vs a `{summary['evaders']}` evader",
+        "",
+        f"Scenario `{summary['scenario']}`, {summary['episodes']} random episodes per row "
+        f"(the same starts for every row, seed {summary['seed']}).",
+        "Means with 95 % confidence intervals: Wilson for the capture rate, normal "
+        "approximation otherwise. First-capture step: over the episodes with a capture (n).",
+        "The paper reports no scripted baselines; its learned-policy numbers belong to exp1-5.",
+        "",
+        "| pursuers | capture rate | first capture step (n) | capture events "
+        "| evader entered an obstacle | return pursuers | return evader |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in summary["rows"]:
+        first = r["first_capture_step"]
+        lines.append(
+            f"| {r['pursuers']} | {_fmt(r['success_rate'])} | {_fmt(first, 1)} ({first['n']}) "
+            f"| {_fmt(r['capture_events'], 1)} | {_fmt(r['collision_rate_evaders'])} "
+            f"| {_fmt(r['return_pursuers'], 1)} | {_fmt(r['return_evaders'], 1)} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+# --------------------------------------------------------------------------- the job
+def run_demo(out: Path, seed: int = 0, episodes: int = EVAL_EPISODES) -> dict[str, Path]:
+    """Scripted rollouts (paper, exp3) and the greedy-vs-random evaluation, into ``out``.
+
+    Prints progress and, at the end, where every output went; returns the main paths.
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    print(f"pursuit demo (seed {seed}): scripted baselines; no learned policy yet")
+    paths: dict[str, Path] = {}
+    for scenario, gif in (("paper", True), ("exp3", False)):
+        sub = render_scripted(
+            scenario, {}, "greedy", EVADERS, seed, out / f"rollout-{scenario}", animate=gif
+        )
+        paths.update({f"{scenario}_{k}": p for k, p in sub.items()})
+    rows = []
+    for pursuers in tqdm(EVAL_PURSUERS, desc="evaluation", unit="policy", leave=False):
+        result = evaluate(pursuers, EVADERS, SCENARIO, episodes=episodes, seed=seed)
+        rows.append(_finite(result.summary))
+    summary = {
+        "scenario": SCENARIO,
+        "evaders": EVADERS,
+        "episodes": episodes,
+        "seed": seed,
+        "rows": rows,
+    }
+    paths["summary_json"] = out / "summary.json"
+    paths["summary_md"] = out / "summary.md"
+    paths["summary_json"].write_text(json.dumps(summary, indent=2) + "\n")
+    paths["summary_md"].write_text(summary_markdown(summary))
+    print()
+    print(summary_markdown(summary))
+    print(f"outputs in {out.resolve()}:")
+    for name in ("summary.md", "summary.json", "rollout-paper/", "rollout-exp3/"):
+        print(f"  {out}/{name}")
+    return paths

@@ -1,0 +1,166 @@
+"""Rollout recording, Trajectory files, figures, animations and frames."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from matplotlib.figure import Figure
+from PIL import Image, ImageSequence
+
+from pursuit import ScenarioConfig, VecEnv, load_scenario
+from pursuit.errors import UsageError
+from pursuit.render import (
+    Trajectory,
+    animate,
+    plot_trajectories,
+    render_frame,
+    render_scripted,
+    rollout,
+    save_figure,
+)
+from pursuit.scripted import make_scripted
+
+pytestmark = pytest.mark.filterwarnings("error")
+
+EXP3 = load_scenario("exp3")
+
+
+def _traj(
+    config: ScenarioConfig = EXP3,
+    pursuers: str = "greedy",
+    evaders: str = "still",
+    seed: int = 0,
+    max_steps: int | None = None,
+) -> Trajectory:
+    return rollout(
+        config,
+        make_scripted(pursuers, "pursuer", config),
+        make_scripted(evaders, "evader", config),
+        seed=seed,
+        max_steps=max_steps,
+    )
+
+
+@pytest.fixture(scope="module")
+def traj() -> Trajectory:
+    return _traj()
+
+
+def test_trajectory_shapes_and_metrics(traj: Trajectory) -> None:
+    t, n, k = EXP3.max_steps, EXP3.num_agents, EXP3.n_obstacles
+    assert traj.positions.shape == (t + 1, n, 2) and traj.velocities.shape == (t + 1, n, 2)
+    assert traj.headings.shape == (t + 1, n) and traj.obstacles.shape == (t + 1, k, 3)
+    assert traj.in_range.shape == (t, 3) and traj.collided.shape == (t, n)
+    assert traj.rewards.shape == (t, n)
+    np.testing.assert_allclose(traj.positions[0, 0], [-7.3, 7.7])  # Table 5
+    np.testing.assert_allclose(traj.positions[0, 3], [2.0, 8.0])
+    m = traj.metrics
+    assert m["capture_events"] == traj.in_range.sum() > 0
+    assert m["first_capture_step"] == int(np.argmax(traj.in_range.any(axis=1))) + 1
+    assert m["length"] == t and m["success"] == 1
+    assert m["return_pursuers"] == pytest.approx(traj.rewards[:, :3].sum(0).mean(), rel=1e-5)
+    assert traj.first_in_range.min() >= 0 and traj.first_in_range.max() <= t
+
+
+def test_final_state_is_recorded_before_the_auto_reset() -> None:
+    """With noise on, the recorded last state equals a longer run's state at that step."""
+    noisy = {"obs_noise_std": 0.2, "action_noise_std": 0.3}
+    short = load_scenario("paper", max_steps=8, **noisy)
+    traj = _traj(short, "greedy", "flee", seed=4)
+    env = VecEnv(load_scenario("paper", max_steps=9, **noisy), num_envs=1, seed=4)
+    pol_p = make_scripted("greedy", "pursuer", env.config)
+    pol_e = make_scripted("flee", "evader", env.config)
+    obs = env.reset(seed=4)
+    for _ in range(8):
+        out = env.step(np.concatenate([pol_p.act(obs["pursuer"]), pol_e.act(obs["evader"])], 1))
+        obs = out.obs
+    np.testing.assert_array_equal(traj.positions[-1], env.state.pos[0])
+    np.testing.assert_array_equal(traj.headings[-1], env.state.heading[0])
+    np.testing.assert_array_equal(traj.obstacles[-1], env.state.obst[0])
+
+
+def test_partial_rollout() -> None:
+    traj = _traj(max_steps=5)
+    assert traj.num_steps == 5 and traj.positions.shape[0] == 6
+    assert traj.metrics["length"] == 5
+    assert traj.metrics["capture_events"] == traj.in_range.sum()
+    with pytest.raises(UsageError, match="max_steps"):
+        _traj(max_steps=0)
+
+
+def test_npz_round_trip(traj: Trajectory, tmp_path: Path) -> None:
+    path = traj.save(tmp_path / "sub" / "t.npz")
+    back = Trajectory.load(path)
+    for name in Trajectory._ARRAYS:
+        a, b = getattr(traj, name), getattr(back, name)
+        assert a.dtype == b.dtype
+        np.testing.assert_array_equal(a, b)
+    assert back.metrics == traj.metrics and back.info == traj.info
+    assert back.agent_names == traj.agent_names and back.num_pursuers == 3
+    assert back.scenario() == EXP3
+
+
+def test_figure_png_and_pdf(traj: Trajectory, tmp_path: Path) -> None:
+    fig = plot_trajectories(traj, EXP3, title="exp3")
+    assert isinstance(fig, Figure)
+    (png,) = save_figure(fig, tmp_path / "f.png")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    with Image.open(png) as im:
+        assert im.size[0] > 400 and im.size[1] > 400
+    written = save_figure(plot_trajectories(traj), tmp_path / "g.pdf")
+    assert [p.suffix for p in written] == [".png", ".pdf"]
+    assert written[1].read_bytes()[:5] == b"%PDF-"
+    with pytest.raises(UsageError, match=r"\.png or \.pdf"):
+        save_figure(fig, tmp_path / "f.jpg")
+
+
+def test_figure_into_given_axes(traj: Trajectory) -> None:
+    fig = Figure()
+    ax1, ax2 = fig.subplots(1, 2)
+    assert plot_trajectories(traj, EXP3, ax=ax2) is fig
+    assert ax2.get_title() and not ax1.lines
+
+
+def test_moving_obstacles_figure(tmp_path: Path) -> None:
+    cfg = load_scenario("paper", obstacle_speed=0.2, max_steps=10)
+    traj = _traj(cfg, "random", "flee", seed=2)
+    assert not np.allclose(traj.obstacles[0], traj.obstacles[-1])
+    save_figure(plot_trajectories(traj, cfg), tmp_path / "m.png")
+
+
+def test_gif(tmp_path: Path) -> None:
+    traj = _traj(max_steps=4)
+    path = animate(traj, EXP3, tmp_path / "e.gif", progress=False)
+    with Image.open(path) as im:
+        assert im.format == "GIF" and len(list(ImageSequence.Iterator(im))) == 5
+
+
+def test_animation_formats(traj: Trajectory, tmp_path: Path) -> None:
+    with pytest.raises(UsageError, match=r"\.gif or \.mp4"):
+        animate(traj, EXP3, tmp_path / "e.avi")
+    if shutil.which("ffmpeg") is None:
+        with pytest.raises(UsageError, match="ffmpeg"):
+            animate(traj, EXP3, tmp_path / "e.mp4")
+
+
+def test_render_frame() -> None:
+    env = VecEnv(EXP3, num_envs=2, seed=0)
+    env.reset()
+    frame = render_frame(env.state, EXP3, env=1, size_px=300)
+    assert frame.shape == (300, 300, 3) and frame.dtype == np.uint8
+    assert frame.min() < 100 < frame.max()  # something is drawn on the white
+
+
+def test_render_scripted(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    paths = render_scripted("exp3", {"max_steps": 6}, "greedy", "random", 3, tmp_path, True)
+    assert set(paths) == {"figure", "trajectory", "metrics", "animation"}
+    assert all(p.is_file() and p.parent == tmp_path for p in paths.values())
+    record = json.loads(paths["metrics"].read_text())
+    assert record["scenario"] == "exp3" and record["pursuers"] == "greedy"
+    assert record["metrics"] == Trajectory.load(paths["trajectory"]).metrics
+    out = capsys.readouterr().out
+    assert "exp3 seed 3: greedy pursuers vs random evaders" in out and str(tmp_path) in out
