@@ -83,7 +83,8 @@ def spec(default: Any = dataclasses.MISSING, bound: Bound | None = None, doc: st
 
 def check_bound(path: str, value: float, bound: Bound | None) -> None:
     if isinstance(value, float) and not math.isfinite(value):
-        raise ConfigError(path, f"{value} is not a finite number")
+        allowed = f"; allowed {bound.describe()}" if bound is not None else ""
+        raise ConfigError(path, f"{value} is not a finite number{allowed}")
     if bound is not None and not bound.contains(value):
         raise ConfigError(path, f"{value!r} is out of range; allowed {bound.describe()}")
 
@@ -100,15 +101,17 @@ def _coerce(path: str, value: Any, tp: Any, bound: Bound | None) -> Any:
         args = get_args(tp)
         if value is None and type(None) in args:
             return None
-        errors = []
+        errors: list[ConfigError] = []
         for arg in args:
             if arg is type(None):
                 continue
             try:
                 return _coerce(path, value, arg, bound)
             except ConfigError as exc:
-                errors.append(exc.message)
-        raise ConfigError(path, errors[0] if len(errors) == 1 else "; or ".join(errors))
+                errors.append(exc)
+        if len(errors) == 1:  # keep the inner key path, e.g. obstacles[1][2]
+            raise errors[0]
+        raise ConfigError(path, "; or ".join(e.message for e in errors))
     if origin is Literal:
         allowed = get_args(tp)
         if value not in allowed:
@@ -306,7 +309,11 @@ class ScenarioConfig:
                 else:
                     check_bound(f"{table}.{name}", v, None)
         if 2.0 * self.spawn_margin >= self.arena_size:
-            raise ConfigError("spawn_margin", f"{self.spawn_margin} leaves no room in a {self.arena_size} km arena")
+            raise ConfigError(
+                "spawn_margin",
+                f"{self.spawn_margin} leaves no room in a {self.arena_size} km arena; "
+                f"allowed [0, {self.half:g})",
+            )
         if self.pursuer.attack_range <= 0:
             raise ConfigError("pursuer.attack_range", f"{self.pursuer.attack_range} out of range; allowed (0, inf)")
         self._check_room()

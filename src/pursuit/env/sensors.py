@@ -25,17 +25,23 @@ def ray_circle(px: float, py: float, ux: float, uy: float, cx: float, cy: float,
     return b - math.sqrt(disc)
 
 
+# A direction component this small is a rounding error (cos(π/2) = 6e-17, cos(3π/2) =
+# -1.8e-16): the ray runs along that wall. Without the cut an agent sliding along a wall
+# read 0 or the distance to the corner depending on the sign of the rounding error.
+PARALLEL_EPS = 1e-12
+
+
 @njit(cache=True, inline="always")
 def ray_wall(px: float, py: float, ux: float, uy: float, half: float) -> float:
     """Distance along the unit ray from p (inside the arena) to the arena's boundary."""
     t = math.inf
-    if ux > 0.0:
+    if ux > PARALLEL_EPS:
         t = min(t, (half - px) / ux)
-    elif ux < 0.0:
+    elif ux < -PARALLEL_EPS:
         t = min(t, (-half - px) / ux)
-    if uy > 0.0:
+    if uy > PARALLEL_EPS:
         t = min(t, (half - py) / uy)
-    elif uy < 0.0:
+    elif uy < -PARALLEL_EPS:
         t = min(t, (-half - py) / uy)
     return max(t, 0.0)
 
