@@ -1,7 +1,35 @@
-"""The pursuit–evasion world: pure batched kernels (core) inside a thin stateful shell (vector)."""
+"""The pursuit–evasion world: pure batched kernels (core) inside a thin stateful shell (vector).
 
-from pursuit.env.core import SpawnError, StepOut, reset, step
-from pursuit.env.params import EnvParams, make_params
-from pursuit.env.state import EnvState
+The kernels are compiled by numba and cached on disk. numba keys its cache on the file of
+each compiled function only, so an edit to a kernel that another one inlines would leave
+stale machine code behind; the cache therefore lives in a folder named after a hash of all
+kernel sources and the numba version (``PURSUIT_NUMBA_CACHE`` overrides its parent).
+"""
+
+import hashlib
+import os
+from pathlib import Path
+
+import numba
+
+_HERE = Path(__file__).parent
+
+
+def _cache_dir() -> str:
+    h = hashlib.sha256(numba.__version__.encode())
+    for src in sorted(_HERE.glob("*.py")):
+        h.update(src.name.encode() + src.read_bytes())
+    root = os.environ.get("PURSUIT_NUMBA_CACHE") or str(_HERE / "__pycache__" / "numba")
+    return str(Path(root) / h.hexdigest()[:16])
+
+
+_previous = numba.config.CACHE_DIR
+numba.config.CACHE_DIR = _cache_dir()  # read when each @njit(cache=True) is decorated
+try:
+    from pursuit.env.core import SpawnError, StepOut, reset, step
+    from pursuit.env.params import EnvParams, make_params
+    from pursuit.env.state import EnvState
+finally:
+    numba.config.CACHE_DIR = _previous
 
 __all__ = ["EnvParams", "EnvState", "SpawnError", "StepOut", "make_params", "reset", "step"]
