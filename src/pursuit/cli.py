@@ -138,6 +138,28 @@ def _cmd_render(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from pursuit.errors import EXIT_PARTIAL
+    from pursuit.experiments.reproduce import reproduce
+
+    res = reproduce(args.experiments, scale=args.scale, seeds=args.seeds, out=args.out,
+                    backend=args.backend, address=args.address, workers=args.workers,
+                    device=args.device)  # fmt: skip
+    if res["failed"]:
+        print(f"pursuit: {len(res['failed'])} runs failed: {', '.join(res['failed'])}; the "
+              f"report uses the others. Rerun the same command to retry only them.", file=sys.stderr)  # fmt: skip
+        return EXIT_PARTIAL
+    print(f"report: {res['report']}")
+    return 0
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from pursuit.experiments.report import build_report
+
+    print(f"report: {build_report(Path(args.dir))}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from pursuit import __version__
 
@@ -181,6 +203,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--overwrite", action="store_true", help="delete the run in --run-dir first")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(handler=_cmd_train)
+
+    p = sub.add_parser("reproduce", help="rerun the paper's experiments; tables, figures, report.md",
+                       description="Train the experiment grid, evaluate it and write the report. "
+                       "Rerunning continues where it stopped; finished runs are reused.")  # fmt: skip
+    p.add_argument("experiments", nargs="+", metavar="EXP", help="exp1 … exp5, or all")
+    p.add_argument("--scale", default="smoke", help="smoke | quick | paper (default: smoke)")
+    p.add_argument("--seeds", type=int, default=1, help="training seeds per algorithm (default 1)")
+    p.add_argument("--out", default="reproduction", help="output folder (default: reproduction)")
+    p.add_argument("--backend", default="local", choices=["local", "ray"])
+    p.add_argument("--address", help="Ray cluster address (default: start a local Ray)")
+    p.add_argument("--workers", type=int, help="parallel runs (local backend; default: cores)")
+    p.add_argument("--device", default="cpu", help="torch device for training")
+    p.set_defaults(handler=_cmd_reproduce)
+
+    p = sub.add_parser("report", help="rebuild a reproduction's tables and figures (never trains)")
+    p.add_argument("dir", help="the folder given to reproduce --out")
+    p.set_defaults(handler=_cmd_report)
 
     for name, helptext in (("evaluate", "evaluate players on paired random episodes (95 % CIs)"),
                            ("render", "draw one episode of two players: PNG + GIF")):  # fmt: skip

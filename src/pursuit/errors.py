@@ -11,6 +11,7 @@ EXIT_INTERNAL = 1  # a bug: please report it with the traceback (PURSUIT_DEBUG=1
 EXIT_USAGE = 2  # bad input: configuration, command line, actions, unplaceable geometry
 EXIT_CHECKPOINT = 3  # a checkpoint is corrupt, of a newer format, or incompatible
 EXIT_NUMERIC = 4  # training stopped on a NaN/inf; the last good checkpoint is kept
+EXIT_PARTIAL = 5  # a sweep/reproduction finished, but some runs failed (rerun to retry them)
 EXIT_INTERRUPTED = 75  # stopped by SIGINT/SIGTERM after saving: resumable with --resume
 
 

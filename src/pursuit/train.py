@@ -193,7 +193,7 @@ class Trainer:
         from tqdm.auto import tqdm
 
         t = self.run.train
-        start = time.perf_counter()
+        start, cpu0 = time.perf_counter(), time.process_time()
         bar = tqdm(total=t.episodes, initial=min(self.c.episodes, t.episodes), unit="ep",
                    disable=not self.progress, dynamic_ncols=True, desc="train")  # fmt: skip
         tb = _TensorBoard(self.run_dir / "tb", self.c.episodes) if self.progress is not None else None
@@ -231,6 +231,8 @@ class Trainer:
             self.metrics.close()
             if tb is not None:
                 tb.close()
+            _record_timing(self.run_dir, time.perf_counter() - start, time.process_time() - cpu0,
+                           self.c.episodes)  # fmt: skip
         return TrainResult(self.run_dir, self.c.episodes, self.c.updates, self.c.env_steps,
                            time.perf_counter() - start, self.last_ckpt)  # fmt: skip
 
@@ -242,6 +244,32 @@ def train(run: RunConfig, run_dir: Path | str, resume: bool | str = False, overw
 
 
 # ------------------------------------------------------------------------ helpers
+TIMING = "timing.json"
+
+
+def _record_timing(run_dir: Path, wall: float, cpu: float, episodes: int) -> None:
+    """Append this session's wall and CPU seconds to ``timing.json`` (kept out of the
+    checkpoints, which must be bit-identical between runs)."""
+    import json
+
+    path = run_dir / TIMING
+    sessions = json.loads(path.read_text()) if path.is_file() else []
+    sessions.append({"wall_s": round(wall, 3), "cpu_s": round(cpu, 3), "episodes_end": episodes,
+                     "ended": time.time()})  # fmt: skip
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(sessions, indent=1))
+    os.replace(tmp, path)
+
+
+def run_seconds(run_dir: Path) -> tuple[float, float]:
+    """(wall, CPU) seconds spent training a run folder, over all its sessions."""
+    import json
+
+    path = run_dir / TIMING
+    sessions = json.loads(path.read_text()) if path.is_file() else []
+    return sum(x["wall_s"] for x in sessions), sum(x["cpu_s"] for x in sessions)
+
+
 class _TensorBoard:
     """Scalars every ``log_every`` episodes; created lazily so tests need not import it."""
 
