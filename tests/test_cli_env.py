@@ -43,8 +43,16 @@ def test_rollout_without_animation(tmp_path: Path) -> None:
     assert not (tmp_path / "episode.gif").exists()
 
 
+@pytest.mark.slow
+def test_full_demo(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """`make demo`'s job: the smoke reproduction (all experiments) plus the baselines."""
+    assert main(["demo", "--out", str(tmp_path), "--seeds", "1"]) == 0
+    assert (tmp_path / "reproduction" / "report.md").is_file()
+    assert "reproduction/report.md" in capsys.readouterr().out
+
+
 def test_demo(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["demo", "--out", str(tmp_path), "--seed", "1"]) == 0
+    assert main(["demo", "--out", str(tmp_path), "--seed", "1", "--baselines-only"]) == 0
     for name in (
         "summary.md",
         "summary.json",

@@ -58,7 +58,7 @@ def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
 def _cmd_demo(args: argparse.Namespace) -> int:
     from pursuit.demo import run_demo
 
-    run_demo(Path(args.out), seed=args.seed)
+    run_demo(Path(args.out), seed=args.seed, seeds=args.seeds, reproduction=not args.baselines_only)
     return 0
 
 
@@ -170,7 +170,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("demo", help="the main job on an embedded default; prints where outputs went")
     p.add_argument("--out", default="demo-output", help="output folder (default: demo-output)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="seed of the scripted baselines")
+    p.add_argument("--seeds", type=int, default=2, help="training seeds of the reproduction")
+    p.add_argument("--baselines-only", action="store_true", help="skip the smoke reproduction")
     p.set_defaults(handler=_cmd_demo)
 
     p = sub.add_parser("rollout", help="play one episode with scripted policies; figure + animation")

@@ -1,13 +1,15 @@
-"""``pursuit demo``: the main job on an embedded default, in well under a minute on 2 cores.
+"""``pursuit demo``: the main job on an embedded default, in a few minutes on 2 cores.
 
-Until the learners exist the job is the scripted baselines: one episode of greedy
+The job is the whole reproduction pipeline at smoke scale — ``pursuit reproduce all
+--scale smoke --seeds 2``: every experiment trained, evaluated and reported (tables 3, 4,
+6, 7, Experiment 3, figures 9–13) — plus the scripted baselines: one episode of greedy
 pursuers against a fleeing evader in the ``paper`` scenario (figure and GIF) and at the
-fixed start of Experiment 3 (Table 5, figure), then greedy and random pursuers against
-a fleeing evader over the same random starts, with 95 % confidence intervals.
+fixed start of Experiment 3, and greedy vs random pursuers over the same random starts.
 
 Outputs, under ``out``::
 
-    summary.md, summary.json        the evaluation table
+    reproduction/report.md          the report, with its tables and figures beside it
+    summary.md, summary.json        the scripted baselines' evaluation table
     rollout-paper/                  trajectory.png, episode.gif, trajectory.npz, metrics.json
     rollout-exp3/                   trajectory.png, trajectory.npz, metrics.json
 """
@@ -77,15 +79,22 @@ def summary_markdown(summary: dict[str, Any]) -> str:
 
 
 # --------------------------------------------------------------------------- the job
-def run_demo(out: Path, seed: int = 0, episodes: int = EVAL_EPISODES) -> dict[str, Path]:
-    """Scripted rollouts (paper, exp3) and the greedy-vs-random evaluation, into ``out``.
-
-    Prints progress and, at the end, where every output went; returns the main paths.
+def run_demo(out: Path, seed: int = 0, episodes: int = EVAL_EPISODES, seeds: int = 2,
+             reproduction: bool = True) -> dict[str, Path]:  # fmt: skip
+    """The smoke-scale reproduction, scripted rollouts (paper, exp3) and the greedy-vs-random
+    evaluation, into ``out``. Prints progress and, at the end, where every output went;
+    returns the main paths.
     """
+    from pursuit.experiments.reproduce import reproduce
+
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    print(f"pursuit demo (seed {seed}): scripted baselines; no learned policy yet")
     paths: dict[str, Path] = {}
+    if reproduction:
+        print(f"pursuit demo: reproduce all --scale smoke --seeds {seeds} (a few minutes)")
+        res = reproduce(["all"], scale="smoke", seeds=seeds, out=out / "reproduction")
+        paths["report"] = res["report"]
+    print(f"pursuit demo (seed {seed}): scripted baselines")
     for scenario, gif in (("paper", True), ("exp3", False)):
         sub = render_scripted(
             scenario, {}, "greedy", EVADERS, seed, out / f"rollout-{scenario}", animate=gif
@@ -109,6 +118,9 @@ def run_demo(out: Path, seed: int = 0, episodes: int = EVAL_EPISODES) -> dict[st
     print()
     print(summary_markdown(summary))
     print(f"outputs in {out.resolve()}:")
-    for name in ("summary.md", "summary.json", "rollout-paper/", "rollout-exp3/"):
+    names = ["summary.md", "summary.json", "rollout-paper/", "rollout-exp3/"]
+    if reproduction:
+        names.insert(0, "reproduction/report.md  <- the reproduction report (tables, figures)")
+    for name in names:
         print(f"  {out}/{name}")
     return paths

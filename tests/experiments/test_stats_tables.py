@@ -1,0 +1,114 @@
+"""Report builders on small hand-made run folders: the paper's rows, our numbers by hand."""
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from pursuit.experiments import paper, tables
+from pursuit.experiments.grid import exp_pairs, run_name
+from pursuit.experiments.report import build_report
+from pursuit.experiments.stats import bootstrap_ci, fmt_ci
+from pursuit.metrics import EPISODE_COLUMNS
+
+
+def test_bootstrap_on_a_hand_example() -> None:
+    # Two seeds 0 and 10: resampled means are 0, 5, 10 w.p. 1/4, 1/2, 1/4.
+    m, lo, hi = bootstrap_ci([0.0, 10.0])
+    assert (m, lo, hi) == (5.0, 0.0, 10.0)
+    m, lo, hi = bootstrap_ci([3.0])
+    assert m == 3.0 and math.isnan(lo) and math.isnan(hi)
+    m, lo, hi = bootstrap_ci([1.0, float("nan"), 3.0])
+    assert m == 2.0 and 1.0 <= lo <= hi <= 3.0
+    assert fmt_ci(2.0, 1.0, 3.0) == "2.00 [1.00, 3.00]"
+    assert fmt_ci(float("nan"), float("nan"), float("nan")) == "—"
+
+
+def _metrics(n: int, ret_p: float, first: float | None, events: int) -> pd.DataFrame:
+    rows = {c: np.zeros(n) for c in EPISODE_COLUMNS}
+    rows["return_pursuers"] = np.full(n, ret_p)
+    rows["return_evaders"] = np.full(n, -ret_p / 2)
+    rows["first_capture_step"] = np.full(n, np.nan if first is None else first)
+    rows["capture_events"] = np.full(n, events)
+    rows["success"] = np.full(n, 0 if first is None else 1)
+    rows["length"] = np.full(n, 50)
+    df = pd.DataFrame(rows)
+    df.insert(0, "env", 0)
+    df.insert(0, "episode", np.arange(n))
+    return df
+
+
+def _make_reproduction(out: Path) -> None:
+    """exp1 runs for 2 seeds: pursuers' return = 10·(algo index + 1) + seed, constant."""
+    for k, (p, e) in enumerate(exp_pairs("exp1")):
+        for s in (0, 1):
+            d = out / "runs" / run_name(p, e, s)
+            d.mkdir(parents=True)
+            m = _metrics(100, 10.0 * (k + 1) + s, 20.0 + k, 3 + k)
+            m.loc[:79, "return_pursuers"] = -999.0  # outside the last-20 % window
+            m.to_csv(d / "metrics.csv", index=False)
+            (d / "DONE").write_text("done")
+            ev = _metrics(10, 0.0, 25.0 if s == 0 else None, 1)
+            ev["success"] = [1] * (5 + k) + [0] * (5 - k)
+            (out / "eval" / "exp4").mkdir(parents=True, exist_ok=True)
+            ev.drop(columns=["episode", "env"]).to_csv(out / "eval" / "exp4" / f"{run_name(p, e, s)}.csv", index=False)
+            (out / "eval" / "exp3").mkdir(parents=True, exist_ok=True)
+            (out / "eval" / "exp3" / f"{run_name(p, e, s)}.json").write_text(
+                json.dumps({"metrics": {"first_capture_step": 30 - 10 * k + s}}))  # fmt: skip
+    (out / "reproduce.json").write_text(json.dumps(
+        {"experiments": ["exp1", "exp3", "exp4"], "scale": "smoke", "seeds": [0, 1], "version": "x"}))  # fmt: skip
+
+
+def test_training_table_has_the_papers_rows_and_right_numbers(tmp_path: Path) -> None:
+    _make_reproduction(tmp_path)
+    df = tables.training_table(tmp_path, "exp1", [0, 1], window=0.2, smooth=10)
+    assert list(dict.fromkeys(df["row"])) == [k for k, _ in paper.TRAINING_ROWS]
+    r = df.set_index(["row", "algo"])
+    # imddpg seeds give 10 and 11 → mean 10.5; bootstrap over 2 seeds spans [10, 11].
+    assert r.loc[("return_pursuers", "imddpg"), "mean"] == pytest.approx(10.5)
+    assert r.loc[("return_pursuers", "imddpg"), "lo"] == pytest.approx(10.0)
+    assert r.loc[("return_pursuers", "a2maddpg"), "hi"] == pytest.approx(31.0)
+    assert r.loc[("first_capture_mean", "maddpg"), "mean"] == pytest.approx(21.0)
+    assert r.loc[("capture_events_mean", "a2maddpg"), "mean"] == pytest.approx(5.0)
+    assert r.loc[("return_pursuers", "a2maddpg"), "paper"] == 103.20
+    md = tables.to_markdown(df)
+    assert "Average return value of pursuers" in md and "| 103.2 |" in md
+
+
+def test_eval_and_exp3_tables(tmp_path: Path) -> None:
+    _make_reproduction(tmp_path)
+    t6 = tables.eval_table(tmp_path, "exp4", [0, 1]).set_index(["row", "algo"])
+    assert t6.loc[("success_rate_pct", "imddpg"), "mean"] == pytest.approx(50.0)
+    assert t6.loc[("success_rate_pct", "a2maddpg"), "mean"] == pytest.approx(70.0)
+    assert t6.loc[("success_rate_pct", "a2maddpg"), "paper"] == 88.9
+    # Seed 1 had no capture at all: its first-capture mean is NaN and is not counted.
+    assert t6.loc[("first_capture_mean", "maddpg"), "n_seeds"] == 1
+    e3 = tables.exp3_table(tmp_path, [0, 1]).set_index(["row", "algo"])
+    assert e3.loc[("first_capture_step", "imddpg"), "mean"] == pytest.approx(30.5)
+    assert e3.loc[("first_capture_step", "a2maddpg"), "paper"] == 13
+
+
+def test_ordering_sentence_says_when_we_differ(tmp_path: Path) -> None:
+    _make_reproduction(tmp_path)
+    df = tables.eval_table(tmp_path, "exp4", [0, 1])
+    assert "agrees" in tables.ordering_sentence(df, "success_rate_pct", "x")
+    df.loc[df["algo"] == "imddpg", "mean"] = 99.0
+    assert "differs" in tables.ordering_sentence(df, "success_rate_pct", "x")
+
+
+def test_report_is_a_pure_function_of_the_folders(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import pursuit.train
+
+    _make_reproduction(tmp_path)
+    monkeypatch.setattr(pursuit.train, "train", lambda *a, **k: pytest.fail("report trained"))
+    report = build_report(tmp_path)
+    text = report.read_text()
+    for name in ("table3.md", "table3.csv", "table6.md", "exp3.md", "fig9.png", "fig10.png", "fig13.png"):
+        assert (tmp_path / name).is_file(), name
+    assert "scale **smoke**" in text and "seeds: [0, 1]" in text and "pursuit" in text
+    first = (tmp_path / "table3.csv").read_bytes()
+    build_report(tmp_path)
+    assert (tmp_path / "table3.csv").read_bytes() == first
