@@ -21,8 +21,9 @@ Fairness rules:
 * Random actions are pre-generated outside the timed region, one block of 50 steps reused each
   episode, in each peer's own action convention (pursuit, VMAS: 2-D force in [-1, 1]; MPE2,
   JaxMARL: MPE's 5-D Box(0, 1)).
-* Warm-up episodes run before timing (pursuit may JIT-compile with numba on its first step and
-  on its first auto-reset; JAX compiles on its first call): compile time is excluded.
+* Warm-up episodes run before timing (pursuit: 2, since it may JIT-compile with numba on its
+  first step and on its first auto-reset; others: 1, JAX compiling in it): compile time is
+  excluded.
 * Resets are inside the timed region for everyone: pursuit and JaxMARL auto-reset inside their
   step, MPE2 and VMAS are reset by the harness every 50 steps.
 * JAX dispatches asynchronously; its timed region ends with ``block_until_ready``.
@@ -31,8 +32,9 @@ Fairness rules:
 * Memory: peak RSS (``resource.getrusage``) inside each subprocess, as an absolute figure and
   minus the baseline taken after imports and action pre-generation, before the env is made.
 
-Output: a table, then ``ratio_<peer>_E<E>: <pursuit agent-steps/s / peer's>`` lines and
-``pursuit_rss_mb_E4096: <peak RSS minus baseline, MB>``; everything also goes to
+Output: a table, then ``ratio_<peer>_E<E>: <pursuit agent-steps/s / peer's>`` lines (peer in
+mpe2, vmas, jaxmarl, jaxmarl_scan) and ``pursuit_rss_mb_E4096: <peak RSS minus baseline, MB>``
+(plus ``pursuit_rss_abs_mb_E4096``, the absolute peak); everything also goes to
 ``bench-output/env_throughput.json``. A peer that is not importable is reported and skipped.
 
 Usage: ``python benchmarks/env_throughput.py [--quick] [--peers vmas,jaxmarl] [--sizes 1,64]``.
@@ -80,6 +82,16 @@ def peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
+def current_rss_mb() -> float | None:
+    """Current resident set size in MB (Linux /proc), for information; None elsewhere."""
+    try:
+        with open("/proc/self/statm") as f:
+            pages = int(f.read().split()[1])
+    except (OSError, ValueError, IndexError):
+        return None
+    return pages * os.sysconf("SC_PAGE_SIZE") / 2**20
+
+
 class Runner:
     """One peer's env at one E: ``episode()`` runs 50 steps, ``sync()`` waits for the work."""
 
@@ -108,6 +120,7 @@ def measure(
     runner: Runner, num_envs: int, reps: int, rep_seconds: float, warmup: int
 ) -> dict[str, Any]:
     """Warm up, calibrate episodes per repetition, then time ``reps`` repetitions."""
+    load_start = os.getloadavg()[0]
     t0 = time.perf_counter()
     for _ in range(warmup):
         runner.episode()
@@ -127,6 +140,7 @@ def measure(
         "env_steps_per_s": statistics.median(rates) / NUM_AGENTS,
         "episodes_per_rep": episodes,
         "warmup_s": warmup_s,
+        "loadavg_1min": [load_start, os.getloadavg()[0]],
     }
 
 
@@ -141,8 +155,10 @@ def make_pursuit(num_envs: int, seed: int) -> tuple[Callable[[], Runner], dict[s
     if not hasattr(pursuit, "make_vec_env"):
         raise PeerUnavailable("pursuit.make_vec_env does not exist (yet)")
     rng = np.random.default_rng(seed)
-    actions = rng.uniform(-1.0, 1.0, size=(EPISODE_STEPS, num_envs, NUM_AGENTS, 2))
-    actions = actions.astype(np.float32)
+    # In place, in float32: a float64 temporary would raise the peak RSS baseline.
+    actions = rng.random((EPISODE_STEPS, num_envs, NUM_AGENTS, 2), dtype=np.float32)
+    actions *= 2.0
+    actions -= 1.0
     versions = {"pursuit": getattr(pursuit, "__version__", "?"), "numpy": np.__version__}
 
     def build() -> Runner:
@@ -155,10 +171,12 @@ def make_pursuit(num_envs: int, seed: int) -> tuple[Callable[[], Runner], dict[s
             for t in range(EPISODE_STEPS):
                 env.step(actions[t])
 
+        # Recorded so the JSON shows the episode length and teams the preset really used.
+        config = getattr(env, "config", env)
         info = {
-            k: getattr(env, k)
-            for k in ("max_steps", "episode_length", "max_episode_steps")
-            if isinstance(getattr(env, k, None), int)
+            k: getattr(config, k)
+            for k in ("max_steps", "num_pursuers", "num_evaders", "num_obstacles")
+            if isinstance(getattr(config, k, None), int)
         }
         return Runner(episode, info=info)
 
@@ -207,13 +225,17 @@ def make_mpe2(num_envs: int, seed: int) -> tuple[Callable[[], Runner], dict[str,
     return build, versions
 
 
-def make_vmas(num_envs: int, seed: int) -> tuple[Callable[[], Runner], dict[str, Any]]:
+def make_vmas(
+    num_envs: int, seed: int, threads: int
+) -> tuple[Callable[[], Runner], dict[str, Any]]:
     """VMAS simple_tag on CPU, continuous 2-D force actions; reset every 50 steps."""
     try:
         import torch
         import vmas
     except Exception as exc:
         raise PeerUnavailable(f"cannot import vmas ({type(exc).__name__}: {exc})") from exc
+    if threads > 0:
+        torch.set_num_threads(threads)
     versions = {"vmas": getattr(vmas, "__version__", "?"), "torch": torch.__version__}
     gen = torch.Generator().manual_seed(seed)
 
@@ -297,13 +319,13 @@ def make_jaxmarl(
         box: dict[str, Any] = {"state": state0, "out": None}
 
         @jax.jit
-        def rollout(state: Any) -> tuple[Any, Any]:
+        def rollout(state: Any, keys: Any, actions: Any) -> tuple[Any, Any]:
             def body(st: Any, x: Any) -> tuple[Any, Any]:
                 k, a = x
                 obs, st, rew, done, _ = vstep(k, st, a)
                 return st, (obs, rew, done["__all__"])
 
-            return jax.lax.scan(body, state, (step_keys, scan_acts))
+            return jax.lax.scan(body, state, (keys, actions))
 
         def episode_loop() -> None:
             st = box["state"]
@@ -312,7 +334,7 @@ def make_jaxmarl(
             box["state"] = st
 
         def episode_scan() -> None:
-            box["state"], box["out"] = rollout(box["state"])
+            box["state"], box["out"] = rollout(box["state"], step_keys, scan_acts)
 
         def sync() -> None:
             jax.block_until_ready((box["state"], box["out"]))
@@ -327,20 +349,16 @@ def run_worker(args: argparse.Namespace) -> dict[str, Any]:
     peer, num_envs = args.worker, args.size
     result: dict[str, Any] = {"peer": peer, "E": num_envs}
     try:
-        if args.threads > 0 and peer == "vmas":
-            import torch
-
-            torch.set_num_threads(args.threads)
         modes: list[tuple[str, Callable[[], tuple[Callable[[], Runner], dict[str, Any]]]]]
         if peer == "pursuit":
             modes = [("pursuit", lambda: make_pursuit(num_envs, args.seed))]
         elif peer == "mpe2":
             modes = [("mpe2", lambda: make_mpe2(num_envs, args.seed))]
         elif peer == "vmas":
-            modes = [("vmas", lambda: make_vmas(num_envs, args.seed))]
+            modes = [("vmas", lambda: make_vmas(num_envs, args.seed, args.threads))]
         elif peer == "jaxmarl":
             modes = [("jaxmarl", lambda: make_jaxmarl(num_envs, args.seed, scan=False))]
-            if not args.no_scan:
+            if args.scan:
                 modes.append(("jaxmarl_scan", lambda: make_jaxmarl(num_envs, args.seed, scan=True)))
         else:
             raise ValueError(f"unknown peer {peer!r}")
@@ -348,15 +366,19 @@ def run_worker(args: argparse.Namespace) -> dict[str, Any]:
         for name, prepare in modes:
             build, versions = prepare()  # imports + pre-generated actions
             rss_base = peak_rss_mb()
+            rss_now = current_rss_mb()
             t0 = time.perf_counter()
             runner = build()
             build_s = time.perf_counter() - t0
-            m = measure(runner, num_envs, args.reps, args.rep_seconds, args.warmup)
+            warmup = args.warmup if args.warmup is not None else (2 if peer == "pursuit" else 1)
+            m = measure(runner, num_envs, args.reps, args.rep_seconds, warmup)
             rss_peak = peak_rss_mb()
             m.update(
                 name=name,
+                warmup_episodes=warmup,
                 build_s=build_s,
                 rss_baseline_mb=rss_base,
+                rss_current_at_baseline_mb=rss_now,
                 rss_abs_mb=rss_peak,
                 rss_mb=rss_peak - rss_base,
                 env_info=runner.info,
@@ -406,15 +428,14 @@ def spawn(peer: str, num_envs: int, args: argparse.Namespace) -> dict[str, Any]:
         str(args.reps),
         "--rep-seconds",
         str(args.rep_seconds),
-        "--warmup",
-        str(args.warmup),
         "--threads",
         str(args.threads),
         "--seed",
         str(args.seed),
     ]
-    if args.no_scan:
-        cmd.append("--no-scan")
+    cmd.append("--scan" if args.scan else "--no-scan")
+    if args.warmup is not None:
+        cmd += ["--warmup", str(args.warmup)]
     t0 = time.perf_counter()
     try:
         proc = subprocess.run(
@@ -469,10 +490,17 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--sizes", default=",".join(map(str, DEFAULT_SIZES)), help="comma list of E")
     p.add_argument("--reps", type=int, default=None, help="repetitions (default 5, quick 3)")
     p.add_argument("--rep-seconds", type=float, default=None, help="target seconds per rep")
-    p.add_argument("--warmup", type=int, default=2, help="warm-up episodes (untimed)")
+    p.add_argument(
+        "--warmup", type=int, default=None, help="warm-up episodes (default: pursuit 2, others 1)"
+    )
     p.add_argument("--threads", type=int, default=2, help="threads per library (0: default)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--no-scan", action="store_true", help="skip the JaxMARL lax.scan variant")
+    p.add_argument(
+        "--scan",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="also time JaxMARL under lax.scan (default: on, off with --quick)",
+    )
     p.add_argument("--timeout", type=float, default=300.0, help="seconds per subprocess")
     p.add_argument("--out", type=Path, default=DEFAULT_OUT, help="JSON output path")
     p.add_argument("--worker", default=None, help=argparse.SUPPRESS)
@@ -481,7 +509,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     if args.reps is None:
         args.reps = 3 if args.quick else 5
     if args.rep_seconds is None:
-        args.rep_seconds = 0.25 if args.quick else 1.5
+        args.rep_seconds = 0.25 if args.quick else 1.0
+    if args.scan is None:
+        args.scan = not args.quick
     if args.reps < 3 and args.worker is None:
         p.error("--reps must be at least 3")
     return args
@@ -495,6 +525,16 @@ def run_parent(args: argparse.Namespace) -> int:
         print(f"unknown peer(s) {unknown}; choose from {PEERS}", file=sys.stderr)
         return 2
     sizes = sorted(set(parse_list(args.sizes, int)))
+    if not sizes or min(sizes) < 1:
+        print(f"--sizes must be positive integers, got {args.sizes!r}", file=sys.stderr)
+        return 2
+    load_start = os.getloadavg()[0]
+    if load_start > 0.5:
+        print(
+            f"[bench] note: 1-min load average is {load_start:.1f} before starting; other work "
+            "on this machine will slow and scatter the figures",
+            flush=True,
+        )
     t_start = time.perf_counter()
     records: list[dict[str, Any]] = []
     rows: list[dict[str, Any]] = []  # flattened measurements, one per (name, E)
@@ -531,12 +571,20 @@ def run_parent(args: argparse.Namespace) -> int:
 
     rows.sort(key=key)
     print()
+    # Load from this benchmark alone is about --threads; more means other work ran alongside.
+    busy_load = max(args.threads, 1) + 1.0
     print(f"{'peer':<14}{'E':>6}  {'agent-steps/s':>14}  {'spread (min-max)':<20}{'note'}")
     print("-" * 78)
     for r in rows:
         note = "E=1 figure (not vectorised)" if r["measured_E"] != r["E"] else ""
         if r["peer"] == "pursuit":
             note = f"peak RSS {r['rss_abs_mb']:.0f} MB (+{r['rss_mb']:.0f} over baseline)"
+            steps = r.get("env_info", {}).get("max_steps", EPISODE_STEPS)
+            if steps != EPISODE_STEPS:
+                note += f"; its episodes are {steps} steps, not {EPISODE_STEPS}"
+        load = max(r["loadavg_1min"])
+        if load > busy_load:
+            note += ("; " if note else "") + f"machine busy (load {load:.1f})"
         spread = f"{fmt_rate(r['min'])}-{fmt_rate(r['max'])}"
         print(
             f"{r['peer']:<14}{r['E']:>6}  {fmt_rate(r['agent_steps_per_s']):>14}  "
@@ -574,6 +622,8 @@ def run_parent(args: argparse.Namespace) -> int:
             "python": platform.python_version(),
             "cpu_count": os.cpu_count(),
             "processor": platform.processor(),
+            "loadavg_1min_start": load_start,
+            "loadavg_1min_end": os.getloadavg()[0],
         },
         "config": {
             "episode_steps": EPISODE_STEPS,
@@ -586,6 +636,7 @@ def run_parent(args: argparse.Namespace) -> int:
             "warmup_episodes": args.warmup,
             "threads": args.threads,
             "quick": args.quick,
+            "jaxmarl_scan": args.scan,
             "seed": args.seed,
         },
         "results": [

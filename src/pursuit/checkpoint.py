@@ -33,8 +33,21 @@ MANIFEST = "manifest.json"
 PREFIX = "ckpt-"
 TMP_PREFIX = ".tmp-"
 
+
+def _delay_hook_from_env() -> Callable[[str], None] | None:
+    """Test-only: ``PURSUIT_TEST_SAVE_DELAY=<seconds>`` makes every save sleep that long after
+    each of its writes (and after its rename), so a fault-injection test can ``kill -9`` a
+    training process at random moments inside a save. Read once, at import; never set it
+    for real runs."""
+    raw = os.environ.get("PURSUIT_TEST_SAVE_DELAY", "").strip()
+    if not raw:
+        return None
+    delay = float(raw)
+    return lambda step: time.sleep(delay)
+
+
 #: Test-only hook called between the writes of a save (fault injection slows it down).
-_save_hook: Callable[[str], None] | None = None
+_save_hook: Callable[[str], None] | None = _delay_hook_from_env()
 
 
 # --------------------------------------------------------------------------- tree codec
@@ -108,11 +121,47 @@ def _fsync_dir(path: Path) -> None:
         os.close(fd)
 
 
+class _Sink:
+    """A file wrapper that remembers why a write failed: ``torch.save`` turns the OSError of a
+    full disk into a RuntimeError ("unexpected pos …"), which would hide the real reason."""
+
+    def __init__(self, fh: Any) -> None:
+        self.fh, self.error = fh, None
+
+    def write(self, data: Any) -> int:
+        try:
+            return self.fh.write(data)
+        except OSError as exc:
+            self.error = exc
+            raise
+
+    def flush(self) -> None:
+        self.fh.flush()
+
+
 def _write_file(path: Path, write: Callable[[Any], None]) -> None:
     with open(path, "wb") as fh:
-        write(fh)
+        sink = _Sink(fh)
+        try:
+            write(sink)
+        except RuntimeError:
+            if sink.error is not None:
+                raise sink.error from None
+            raise
         fh.flush()
         os.fsync(fh.fileno())
+
+
+def _discard(path: Path) -> None:
+    """Delete a checkpoint folder crash-safely: rename it to a temporary name first (atomic),
+    so a crash half-way through the deletion leaves a temporary that the next start removes,
+    never a half-deleted ``ckpt-*`` folder."""
+    trash = path.with_name(f"{TMP_PREFIX}del-{path.name}-{os.getpid()}")
+    try:
+        os.replace(path, trash)
+    except OSError:
+        trash = path
+    shutil.rmtree(trash, ignore_errors=True)
 
 
 # --------------------------------------------------------------------------- save
@@ -145,14 +194,23 @@ def save(ckpt_root: Path, name: str, parts: dict[str, Any], meta: dict[str, Any]
             _save_hook(MANIFEST)
         _fsync_dir(tmp)
         if final.exists():
-            shutil.rmtree(final)
+            _discard(final)
         os.replace(tmp, final)
         _fsync_dir(ckpt_root)
     except OSError as exc:
         shutil.rmtree(tmp, ignore_errors=True)
         raise CheckpointError(f"{final}: could not write the checkpoint ({exc.strerror or exc}); "
                               "the previous checkpoints are kept") from None  # fmt: skip
-    verify(final)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    if _save_hook is not None:
+        _save_hook("renamed")
+    try:
+        verify(final)
+    except CheckpointError:
+        _discard(final)  # never leave a newest checkpoint that does not verify
+        raise
     prune(ckpt_root, keep, protect=final)
     return final
 
@@ -163,7 +221,7 @@ def prune(ckpt_root: Path, keep: int, protect: Path | None = None) -> None:
     valid = [c for c in list_checkpoints(ckpt_root) if _is_valid(c)]
     for old in valid[:-keep] if keep > 0 else valid:
         if protect is None or old != protect:
-            shutil.rmtree(old, ignore_errors=True)
+            _discard(old)
 
 
 def clean_temporaries(ckpt_root: Path) -> list[Path]:

@@ -12,6 +12,7 @@ import os
 import signal
 import sys
 import time
+import warnings
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,10 +27,19 @@ from pursuit.algos.learner import Learner, seed63
 from pursuit.buffer import ReplayBuffer
 from pursuit.env.state import EnvState
 from pursuit.env.vector import VecEnv
-from pursuit.errors import Interrupted, NumericalError, UsageError
+from pursuit.config import ConfigError, to_dict
+from pursuit.errors import CheckpointError, Interrupted, NumericalError, UsageError
 from pursuit.metrics import episode_metrics
 from pursuit.runconfig import RunConfig
-from pursuit.runs import DONE, METRICS, MetricsWriter, prepare_run_dir
+from pursuit.runs import (
+    DONE,
+    METRICS,
+    RESUMABLE_CHANGES,
+    MetricsWriter,
+    flatten,
+    format_diff,
+    prepare_run_dir,
+)
 
 CKPT_DIR = "checkpoints"
 
@@ -92,14 +102,20 @@ class Trainer:
         if t.device.startswith("cuda") and not torch.cuda.is_available():
             raise UsageError(f"train.device: {t.device!r} but CUDA is not available here; use cpu")
         torch.set_num_threads(t.threads or os.cpu_count() or 1)
-        resuming = prepare_run_dir(self.run_dir, run, bool(resume), overwrite)
         env_ss, buf_ss, learn_ss = np.random.SeedSequence(t.seed).spawn(3)
-        self.env = VecEnv(run.scenario, t.num_envs, seed=seed63(env_ss))
+        # Whatever can refuse the config (memory estimates, unplaceable geometry) runs before
+        # the run folder is created, so a refused run leaves nothing behind.
+        try:
+            self.env = VecEnv(run.scenario, t.num_envs, seed=seed63(env_ss))
+        except ConfigError as exc:
+            raise ConfigError(f"train.{exc.path}", exc.message) from None
         cfg = run.scenario
         shapes = {"pursuer": (cfg.num_pursuers, cfg.pursuer_obs_dim),
                   "evader": (cfg.num_evaders, cfg.evader_obs_dim)}  # fmt: skip
         self.buffer = ReplayBuffer(t.buffer_size, shapes, cfg.num_agents, seed=buf_ss)
         self.learner = Learner(run, seed=seed63(learn_ss))
+        first_obs = self.env.reset()
+        resuming = prepare_run_dir(self.run_dir, run, bool(resume), overwrite)
         self.c = Counters()
         self.ckpt_root = self.run_dir / CKPT_DIR
         checkpoint.clean_temporaries(self.ckpt_root)
@@ -107,13 +123,15 @@ class Trainer:
         if resuming:
             path = checkpoint.latest(self.ckpt_root, auto=resume == "auto")
             if path is None:
-                self.obs = self.env.reset()
+                warnings.warn(f"{self.ckpt_root}: no checkpoint yet; training {self.run_dir} from "
+                              "the start", stacklevel=2)  # fmt: skip
+                self.obs = first_obs
                 keep_rows = 0
             else:
                 self._restore(path)
                 keep_rows = self.c.metrics_rows
         else:
-            self.obs = self.env.reset()
+            self.obs = first_obs
             keep_rows = None
         self.metrics = MetricsWriter(self.run_dir / METRICS, keep_rows)
         self.recent: deque[float] = deque(maxlen=100)
@@ -131,23 +149,46 @@ class Trainer:
         }
 
     def save(self) -> Path:
-        """Write a verified checkpoint of everything; prune old ones after it verifies."""
-        self.metrics.flush()
+        """Write a verified checkpoint of everything; prune old ones after it verifies.
+
+        Never rewrites the checkpoint of the current state (a stop right after a periodic
+        save), and never writes non-finite weights or optimiser moments: the last good
+        checkpoint stays the newest.
+        """
         c = self.c
-        c.last_ckpt_episode = c.episodes
         name = checkpoint.checkpoint_name(c.episodes, c.updates, c.vec_steps)
+        if self.last_ckpt is not None and self.last_ckpt.name == name and self.last_ckpt.is_dir():
+            return self.last_ckpt
+        _check_finite_state(self.learner, self.last_ckpt)
+        try:
+            self.metrics.flush()
+        except OSError as exc:
+            raise CheckpointError(f"{self.metrics.path}: could not write the metrics "
+                                  f"({exc.strerror or exc}); the previous checkpoints are kept") from None  # fmt: skip
+        c.last_ckpt_episode = c.episodes
         meta = {"episodes": c.episodes, "updates": c.updates, "env_steps": c.env_steps,
-                "metrics_rows": c.metrics_rows}  # fmt: skip
+                "metrics_rows": c.metrics_rows, "config": to_dict(self.run)}  # fmt: skip
         parts = {"state.pt": self.state(), "buffer.pt": self.buffer.state_dict()}
         self.last_ckpt = checkpoint.save(self.ckpt_root, name, parts, meta, self.run.train.keep_checkpoints)
         return self.last_ckpt
 
     def _restore(self, path: Path) -> None:
         data = checkpoint.load(path)
+        saved = data["manifest"].get("meta", {}).get("config")
+        if isinstance(saved, dict):  # the checkpoint says which run wrote it
+            old, new = flatten(saved), flatten(to_dict(self.run))
+            diff = {k: (old.get(k), new.get(k)) for k in sorted(set(old) | set(new))
+                    if old.get(k) != new.get(k) and k not in RESUMABLE_CHANGES}  # fmt: skip
+            if diff:
+                raise CheckpointError(f"{path}: written by a different configuration: {format_diff(diff)}")
         st = data["state.pt"]
-        self.c = Counters(**st["counters"])
-        self.learner.load_state_dict(st["learner"])
-        self.buffer.load_state_dict(data["buffer.pt"])
+        try:
+            self.c = Counters(**st["counters"])
+            self.learner.load_state_dict(st["learner"])
+            self.buffer.load_state_dict(data["buffer.pt"])
+        except (RuntimeError, ValueError, KeyError, TypeError) as exc:
+            raise CheckpointError(f"{path}: does not fit this run ({type(exc).__name__}: "
+                                  f"{str(exc).splitlines()[0][:300]})") from None  # fmt: skip
         self.env.state = EnvState(**{k: np.asarray(v) for k, v in st["env"].items()})
         self.env._seed = int(st["env_seed"])
         self.obs = {k: np.asarray(v) for k, v in st["obs"].items()}
@@ -290,6 +331,22 @@ class _TensorBoard:
     def close(self) -> None:
         if self.writer is not None:
             self.writer.close()
+
+
+def _check_finite_state(learner: Learner, ckpt: Path | None) -> None:
+    """Refuse to checkpoint non-finite weights, targets or Adam moments (NumericalError)."""
+    keep = f"; the last good checkpoint {ckpt} is kept" if ckpt else "; no checkpoint was written"
+    for t, team in learner.teams.items():
+        for name, p in team.named_parameters():
+            if not bool(torch.isfinite(p).all()):
+                raise NumericalError(f"non-finite {t} parameter {name!r} at checkpoint time: not "
+                                     f"saved{keep}")  # fmt: skip
+        for which, opt in zip(("actor", "critic"), learner.optim[t]):
+            for st in opt.state.values():
+                for k, v in st.items():
+                    if torch.is_tensor(v) and v.is_floating_point() and not bool(torch.isfinite(v).all()):
+                        raise NumericalError(f"non-finite {t} {which} optimiser state {k!r} at "
+                                             f"checkpoint time: not saved{keep}")  # fmt: skip
 
 
 def _where_nonfinite(reward: np.ndarray, obs: dict[str, np.ndarray], names: tuple[str, ...]) -> str:

@@ -7,11 +7,11 @@ from typing import Any
 import gymnasium
 import numpy as np
 
-from pursuit.config import ScenarioConfig, load_scenario
+from pursuit.config import ConfigError, ScenarioConfig, load_scenario
 from pursuit.env import core
 from pursuit.env.params import make_params
 from pursuit.env.rng import env_keys
-from pursuit.env.state import EnvState, empty_state
+from pursuit.env.state import EnvState, empty_state, state_bytes
 
 MAX_ENVS = 1 << 20
 
@@ -51,6 +51,7 @@ class VecEnv:
             raise ValueError(f"num_envs: expected an integer, got {num_envs!r}")
         if not 1 <= num_envs <= MAX_ENVS:
             raise ValueError(f"num_envs: {num_envs} out of range; allowed [1, {MAX_ENVS}]")
+        check_memory(config, int(num_envs))
         self.config = config
         self.params = make_params(config)
         self.num_envs = int(num_envs)
@@ -86,6 +87,37 @@ class VecEnv:
         c = self.config
         return (f"VecEnv(num_envs={self.num_envs}, pursuers={c.num_pursuers}, "
                 f"evaders={c.num_evaders}, obstacles={c.n_obstacles})")  # fmt: skip
+
+
+def estimate_bytes(config: ScenarioConfig, num_envs: int) -> int:
+    """Bytes a batch of ``num_envs`` games holds while it steps: the state, the copy a step
+    makes of it, and one step's outputs (observations twice, rewards, events, accumulators)
+    and actions."""
+    e, n, k = num_envs, config.num_agents, config.n_obstacles
+    p, v = config.num_pursuers, config.num_evaders
+    obs = p * config.pursuer_obs_dim + v * config.evader_obs_dim
+    per_env = (2 * obs * 4  # obs and next_obs (float32)
+               + n * 4 + 2  # reward (float32), terminated, truncated
+               + p + v * 8 + 2 * n + n * 8 + 1  # in_range, caught_by, collided, unsafe, nearest, failed
+               + n * 8 + 3 * 8 + n * 8  # episode accumulators
+               + 2 * n * 2 * 8)  # actions as float64, and their clipped copy  # fmt: skip
+    return 2 * state_bytes(e, n, k) + e * per_env
+
+
+def check_memory(config: ScenarioConfig, num_envs: int) -> None:
+    """Refuse (ConfigError, before allocating) a batch whose estimate exceeds 80 % of the
+    available memory, naming ``num_envs``, the estimate and what is available."""
+    from pursuit.buffer import available_memory  # (pursuit.buffer imports this module's users)
+
+    need = estimate_bytes(config, num_envs)
+    avail = available_memory()
+    if avail is not None and need > 0.8 * avail:
+        raise ConfigError(
+            "num_envs",
+            f"{num_envs} envs need about {need / 2**20:,.0f} MiB (state, its copy and one step's "
+            f"outputs), but only {avail / 2**20:,.0f} MiB of memory is available (allowed: at "
+            "most 80 %); use fewer envs",
+        )
 
 
 def observation_space(config: ScenarioConfig, team: str) -> gymnasium.spaces.Box:

@@ -28,8 +28,8 @@ SCALE_SPECS: dict[str, ScaleSpec] = {
     "smoke": ScaleSpec({"episodes": 150, "num_envs": 25, "batch_size": 64, "buffer_size": 5000,
                         "warmup": 500, "checkpoint_every": 75, "log_every": 25}, 100, 0.2, 25),
     # Well under an hour for `all` with 3 seeds on 2 cores; Table 2 hyper-parameters.
-    "quick": ScaleSpec({"episodes": 5000, "num_envs": 50, "batch_size": 1024, "buffer_size": 100_000,
-                        "checkpoint_every": 500, "log_every": 100}, 1000, 0.2, 250),
+    "quick": ScaleSpec({"episodes": 10_000, "num_envs": 50, "batch_size": 1024, "buffer_size": 100_000,
+                        "checkpoint_every": 1000, "log_every": 100}, 1000, 0.2, 500),
     # The paper: 50,000 episodes; the tables average the last 10,000 (SPEC §5).
     "paper": ScaleSpec({"episodes": 50_000, "num_envs": 50, "batch_size": 1024,
                         "buffer_size": 100_000, "checkpoint_every": 1000, "log_every": 500},
