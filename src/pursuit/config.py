@@ -362,9 +362,22 @@ class ScenarioConfig:
 
 
 # --------------------------------------------------------------------------- presets
-def preset_names() -> list[str]:
-    files = resources.files("pursuit") / "presets"
+def preset_names(folder: str = "presets") -> list[str]:
+    """Names of the TOML presets shipped in ``pursuit/<folder>``."""
+    files = resources.files("pursuit").joinpath(*folder.split("/"))
     return sorted(p.name.removesuffix(".toml") for p in files.iterdir() if p.name.endswith(".toml"))
+
+
+def read_preset(name: str, folder: str = "presets", key: str = "scenario") -> dict[str, Any]:
+    """The parsed preset ``name`` of ``pursuit/<folder>``; an unknown name is a ConfigError
+    at ``key`` suggesting the nearest preset."""
+    names = preset_names(folder)
+    if name not in names:
+        near = difflib.get_close_matches(name, names, n=1)
+        hint = f"; did you mean {near[0]!r}?" if near else ""
+        raise ConfigError(key, f"unknown preset {name!r}{hint} (presets: {', '.join(names)})")
+    text = resources.files("pursuit").joinpath(*folder.split("/"), f"{name}.toml").read_text()
+    return tomllib.loads(text)
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:
@@ -376,16 +389,6 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         return tomllib.loads(p.read_text())
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError("", f"{p}: invalid TOML: {exc}") from None
-
-
-def _preset_data(name: str) -> dict[str, Any]:
-    names = preset_names()
-    if name not in names:
-        near = difflib.get_close_matches(name, names, n=1)
-        hint = f"; did you mean {near[0]!r}?" if near else ""
-        raise ConfigError("scenario", f"unknown preset {name!r}{hint} (presets: {', '.join(names)})")
-    text = (resources.files("pursuit") / "presets" / f"{name}.toml").read_text()
-    return tomllib.loads(text).get("scenario", {})
 
 
 def load_scenario(
@@ -403,5 +406,5 @@ def load_scenario(
         raw = read_toml(scenario)
         data = raw.get("scenario", raw)
     else:
-        data = _preset_data(str(scenario))
+        data = read_preset(str(scenario)).get("scenario", {})
     return build(ScenarioConfig, _deep_merge(data, overrides))

@@ -8,10 +8,8 @@ validation as the scenario: unknown keys and out-of-range values raise ``ConfigE
 
 from __future__ import annotations
 
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
 from typing import Any, Literal
 
@@ -24,6 +22,8 @@ from pursuit.config import (
     _deep_merge,
     build,
     load_scenario,
+    preset_names,
+    read_preset,
     read_toml,
     spec,
 )
@@ -129,7 +129,7 @@ class RunConfig:
                 try:
                     self.learner.algo_spec(algo)
                 except ConfigError as exc:
-                    raise ConfigError(team, exc.message) from None
+                    raise ConfigError(team, f"{algo!r} with {exc.path} = true: {exc.message}") from None
         warm = self.warmup
         if warm > self.train.buffer_size:
             raise ConfigError(
@@ -147,19 +147,7 @@ class RunConfig:
 
 
 def run_preset_names() -> list[str]:
-    files = resources.files("pursuit") / "presets" / "runs"
-    return sorted(p.name.removesuffix(".toml") for p in files.iterdir() if p.name.endswith(".toml"))
-
-
-def _run_preset(name: str) -> dict[str, Any]:
-    import difflib
-
-    names = run_preset_names()
-    if name not in names:
-        near = difflib.get_close_matches(name, names, n=1)
-        hint = f"; did you mean {near[0]!r}?" if near else ""
-        raise ConfigError("preset", f"unknown preset {name!r}{hint} (presets: {', '.join(names)})")
-    return tomllib.loads((resources.files("pursuit") / "presets" / "runs" / f"{name}.toml").read_text())
+    return preset_names("presets/runs")
 
 
 def load_run(
@@ -172,7 +160,7 @@ def load_run(
     The scenario table may name a scenario preset: ``scenario = "exp3"`` or
     ``[scenario] preset = "exp3"`` plus fields.
     """
-    data: dict[str, Any] = _run_preset(preset) if preset else {}
+    data: dict[str, Any] = read_preset(preset, "presets/runs", "preset") if preset else {}
     if config_file is not None:
         data = _deep_merge(data, read_toml(config_file))
     data = _deep_merge(data, dict(overrides or {}))
@@ -189,4 +177,5 @@ def _scenario(base: str, fields: dict[str, Any]) -> ScenarioConfig:
     try:
         return load_scenario(base, **fields)
     except ConfigError as exc:
-        raise ConfigError(f"scenario.{exc.path}" if exc.path else "scenario", exc.message) from None
+        path = "preset" if exc.path == "scenario" else exc.path  # an unknown preset name
+        raise ConfigError(f"scenario.{path}" if path else "scenario", exc.message) from None

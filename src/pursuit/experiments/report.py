@@ -44,23 +44,21 @@ def build_report(out: str | Path) -> Path:
     spec = SCALE_SPECS[scale]
     sections: list[str] = []
     notes: list[str] = []
-    if "exp1" in exps:
-        df = tables.training_table(out, "exp1", seeds, spec.table_window, spec.smooth)
-        tables.write_table(df, tables.to_markdown(df), out, "table3", "Table 3 — training results, Experiment 1")
-        figures.save(figures.returns_figure(out, "exp1", seeds, spec.smooth), out, "fig9")
-        figures.save(figures.capture_figure(out, "exp1", seeds, spec.smooth), out, "fig10")
-        sections.append(_section("Table 3 — Experiment 1 (pursuers trained by each algorithm vs MADDPG "
-                                 "evaders)", df, "table3", ["fig9", "fig10"], spec))  # fmt: skip
-        notes.append(tables.ordering_sentence(df, "return_pursuers", "Exp 1, pursuers' return"))
-        notes.append(tables.ordering_sentence(df, "capture_events_mean", "Exp 1, capture events"))
-    if "exp2" in exps:
-        df = tables.training_table(out, "exp2", seeds, spec.table_window, spec.smooth)
-        tables.write_table(df, tables.to_markdown(df), out, "table4", "Table 4 — training results, Experiment 2")
-        figures.save(figures.returns_figure(out, "exp2", seeds, spec.smooth), out, "fig11")
-        figures.save(figures.capture_figure(out, "exp2", seeds, spec.smooth), out, "fig12")
-        sections.append(_section("Table 4 — Experiment 2 (evaders trained by each algorithm vs MADDPG "
-                                 "pursuers)", df, "table4", ["fig11", "fig12"], spec))  # fmt: skip
-        notes.append(tables.ordering_sentence(df, "return_evaders", "Exp 2, evaders' return"))
+    for exp, table, figs, who, rows in (
+        ("exp1", "table3", ("fig9", "fig10"), "pursuers trained by each algorithm vs MADDPG evaders",
+         (("return_pursuers", "Exp 1, pursuers' return"), ("capture_events_mean", "Exp 1, capture events"))),
+        ("exp2", "table4", ("fig11", "fig12"), "evaders trained by each algorithm vs MADDPG pursuers",
+         (("return_evaders", "Exp 2, evaders' return"),)),
+    ):  # fmt: skip
+        if exp not in exps:
+            continue
+        num = table.removeprefix("table")
+        df = tables.training_table(out, exp, seeds, spec.table_window, spec.smooth)
+        tables.write_table(df, tables.to_markdown(df), out, table, f"Table {num} — training, {exp}")
+        figures.save(figures.returns_figure(out, exp, seeds, spec.smooth), out, figs[0])
+        figures.save(figures.capture_figure(out, exp, seeds, spec.smooth), out, figs[1])
+        sections.append(_section(f"Table {num} — Experiment {exp[-1]} ({who})", df, table, list(figs), spec))
+        notes.extend(tables.ordering_sentence(df, row, what) for row, what in rows)
     if "exp3" in exps:
         df = tables.exp3_table(out, seeds)
         md = tables.to_markdown(df, digits=1)
