@@ -15,6 +15,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import pickle
 import shutil
 import time
 import warnings
@@ -126,7 +127,8 @@ class _Sink:
     full disk into a RuntimeError ("unexpected pos …"), which would hide the real reason."""
 
     def __init__(self, fh: Any) -> None:
-        self.fh, self.error = fh, None
+        self.fh = fh
+        self.error: OSError | None = None
 
     def write(self, data: Any) -> int:
         try:
@@ -260,8 +262,10 @@ def verify(path: Path) -> dict[str, Any]:
         manifest = json.loads(mpath.read_text())
         version = int(manifest["format_version"])
         files = manifest["files"]
+        if not isinstance(files, dict) or not all(isinstance(v, dict) for v in files.values()):
+            raise TypeError("'files' is not a table of tables")
     except (ValueError, KeyError, TypeError) as exc:
-        raise CheckpointError(f"{mpath}: unreadable manifest ({exc})") from None
+        raise CheckpointError(f"{mpath}: unreadable manifest ({type(exc).__name__}: {exc})") from None
     if version > FORMAT_VERSION:
         raise CheckpointError(f"{path}: format version {version} is newer than this pursuit "
                               f"understands ({FORMAT_VERSION}); upgrade pursuit")  # fmt: skip
@@ -296,10 +300,24 @@ def load(path: Path, files: tuple[str, ...] = FILES) -> dict[str, Any]:
         try:
             obj = torch.load(path / fname, map_location="cpu", weights_only=True)
         except Exception as exc:  # an unsafe or malformed pickle
-            raise CheckpointError(f"{path / fname}: refused to load ({type(exc).__name__}: "
-                                  f"{str(exc).splitlines()[0][:200]})") from None  # fmt: skip
+            raise CheckpointError(f"{path / fname}: refused to load ({_load_reason(exc)})") from None
         out[fname] = from_saveable(obj)
     return out
+
+
+def _load_reason(exc: Exception) -> str:
+    """The informative line of a load error (torch's weights-only refusal opens with advice to
+    turn the protection off, which is not what a user of a checkpoint should do)."""
+    lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
+    if isinstance(exc, pickle.UnpicklingError) and len(lines) > 1:
+        skip = ("Check the documentation", "Please file an issue", "(1)", "(2)")
+        detail = []
+        for ln in lines[1:]:
+            if not ln.startswith(skip):
+                ln = ln.split("WeightsUnpickler error:")[-1].split(" Please use")[0].strip()
+                detail += [ln] if ln else []
+        return f"the weights-only unpickler refused it: {'; '.join(detail)[:300]}"
+    return f"{type(exc).__name__}: {lines[0][:200] if lines else ''}"
 
 
 def latest(ckpt_root: Path, auto: bool = False) -> Path | None:

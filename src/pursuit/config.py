@@ -206,6 +206,8 @@ def replace(obj: T, overrides: Mapping[str, Any], path: str = "") -> T:
 def _deep_merge(base: dict[str, Any], extra: Mapping[str, Any]) -> dict[str, Any]:
     out = dict(base)
     for k, v in extra.items():
+        if isinstance(v, Mapping) and not v and k in out:
+            continue  # an empty table overrides nothing (never a bad value with the defaults)
         if isinstance(v, Mapping) and isinstance(out.get(k), dict):
             out[k] = _deep_merge(out[k], v)
         else:

@@ -110,8 +110,12 @@ def team_player(spec: str | Path, team: str, scenario: ScenarioConfig, rng: np.r
         return make_scripted(str(spec), team, scenario, rng=rng)
     path = Path(spec)
     if not path.is_dir():
-        raise UsageError(f"--{team}s-from: {str(spec)!r} is neither a run folder nor one of "
-                         f"{', '.join(SCRIPTED)}")  # fmt: skip
+        import difflib
+
+        near = difflib.get_close_matches(str(spec), SCRIPTED, n=1)
+        hint = f"; did you mean {near[0]!r}?" if near else ""
+        raise UsageError(f"--{team}s-from: {str(spec)!r} is unknown{hint} (a run folder, or one "
+                         f"of {', '.join(SCRIPTED)})")  # fmt: skip
     policy = load_policy(path)
     diff = compatibility(policy.scenario, scenario)
     if diff:

@@ -157,7 +157,7 @@ class Trainer:
         """
         c = self.c
         name = checkpoint.checkpoint_name(c.episodes, c.updates, c.vec_steps)
-        if self.last_ckpt is not None and self.last_ckpt.name == name and self.last_ckpt.is_dir():
+        if self.last_ckpt is not None and self.last_ckpt.name == name and checkpoint._is_valid(self.last_ckpt):
             return self.last_ckpt
         _check_finite_state(self.learner, self.last_ckpt)
         try:
@@ -187,8 +187,9 @@ class Trainer:
             self.learner.load_state_dict(st["learner"])
             self.buffer.load_state_dict(data["buffer.pt"])
         except (RuntimeError, ValueError, KeyError, TypeError) as exc:
+            why = " ".join(ln.strip() for ln in str(exc).splitlines()[:2] if ln.strip())
             raise CheckpointError(f"{path}: does not fit this run ({type(exc).__name__}: "
-                                  f"{str(exc).splitlines()[0][:300]})") from None  # fmt: skip
+                                  f"{why[:400]})") from None  # fmt: skip
         self.env.state = EnvState(**{k: np.asarray(v) for k, v in st["env"].items()})
         self.env._seed = int(st["env_seed"])
         self.obs = {k: np.asarray(v) for k, v in st["obs"].items()}

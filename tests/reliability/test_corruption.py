@@ -1,0 +1,407 @@
+"""Promise 5 — corruption is caught before loading: truncation, a flipped bit, a missing or
+edited manifest, a newer format, a full disk during a save. Each is found by the manifest
+and hash check before any deserialisation, reported with the path and the reason (no
+traceback), refused with exit code 3 or — with ``--resume auto`` — skipped for the newest
+valid checkpoint with a warning; never a silent fresh start. A file carrying a pickle
+payload is never executed (``torch.load(weights_only=True)``)."""
+
+from __future__ import annotations
+
+import errno
+import json
+import os
+import pathlib
+import pickle
+import shutil
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import pytest
+import torch
+from reliability_helpers import (
+    final_hashes,
+    metrics,
+    newest,
+    pursuit_cmd,
+    run_config,
+    temporaries,
+    train_argv,
+)
+
+from pursuit import checkpoint
+from pursuit.cli import main
+from pursuit.errors import EXIT_CHECKPOINT, CheckpointError
+from pursuit.train import train
+
+
+@pytest.fixture
+def no_unpickling(monkeypatch: pytest.MonkeyPatch) -> list[Path]:
+    """torch.load fails the test if it is ever called on a file of a damaged checkpoint
+    (the folders listed in the returned list)."""
+    damaged: list[Path] = []
+    real = torch.load
+
+    def guarded(f: Any, *a: Any, **kw: Any) -> Any:
+        for d in damaged:
+            if Path(f).resolve().is_relative_to(d.resolve()):
+                raise AssertionError(
+                    f"torch.load called on damaged {f} before the check refused it"
+                )
+        assert kw.get("weights_only") is True, "checkpoints must load with weights_only=True"
+        return real(f, *a, **kw)
+
+    monkeypatch.setattr(torch, "load", guarded)
+    return damaged
+
+
+# ------------------------------------------------------------------------ damage
+def _truncate(frac: float, fname: str = "state.pt") -> Callable[[Path], None]:
+    def f(ckpt: Path) -> None:
+        p = ckpt / fname
+        data = p.read_bytes()
+        p.write_bytes(data[: int(len(data) * frac)])
+
+    return f
+
+
+def _flip_bit(fname: str, where: float) -> Callable[[Path], None]:
+    def f(ckpt: Path) -> None:
+        p = ckpt / fname
+        data = bytearray(p.read_bytes())
+        data[min(int(len(data) * where), len(data) - 1)] ^= 0x10
+        p.write_bytes(bytes(data))
+
+    return f
+
+
+def _edit_manifest(edit: Callable[[dict], Any]) -> Callable[[Path], None]:
+    def f(ckpt: Path) -> None:
+        p = ckpt / checkpoint.MANIFEST
+        m = json.loads(p.read_text())
+        out = edit(m)
+        p.write_text(json.dumps(m if out is None else out))
+
+    return f
+
+
+def _write_manifest(text: bytes) -> Callable[[Path], None]:
+    return lambda ckpt: (ckpt / checkpoint.MANIFEST).write_bytes(text)
+
+
+def _set(*keys: str, value: Any) -> Callable[[dict], None]:
+    def f(m: dict) -> None:
+        node = m
+        for k in keys[:-1]:
+            node = node[k]
+        node[keys[-1]] = value
+
+    return f
+
+
+def _delete(name: str) -> Callable[[Path], None]:
+    return lambda ckpt: (ckpt / name).unlink()
+
+
+# (id, damage, file the message names, reason fragment)
+DAMAGE = [
+    ("truncated-0%", _truncate(0.0), "state.pt", "truncated"),
+    ("truncated-50%", _truncate(0.5), "state.pt", "truncated"),
+    ("truncated-99%", _truncate(0.99), "state.pt", "truncated"),
+    ("buffer-truncated-50%", _truncate(0.5, "buffer.pt"), "buffer.pt", "truncated"),
+    ("bit-flip-state-header", _flip_bit("state.pt", 0.01), "state.pt", "SHA-256 does not match"),
+    ("bit-flip-state-middle", _flip_bit("state.pt", 0.5), "state.pt", "SHA-256 does not match"),
+    (
+        "bit-flip-buffer-last-byte",
+        _flip_bit("buffer.pt", 1.0),
+        "buffer.pt",
+        "SHA-256 does not match",
+    ),
+    ("state-missing", _delete("state.pt"), "state.pt", "missing"),
+    ("manifest-missing", _delete(checkpoint.MANIFEST), "", "no manifest.json"),
+    ("manifest-garbage", _write_manifest(b"{not json"), "manifest.json", "unreadable manifest"),
+    (
+        "manifest-binary",
+        _write_manifest(os.urandom(64) + b"\xff"),
+        "manifest.json",
+        "unreadable manifest",
+    ),
+    ("manifest-empty", _write_manifest(b""), "manifest.json", "unreadable manifest"),
+    ("manifest-a-list", _edit_manifest(lambda m: [m]), "manifest.json", "unreadable manifest"),
+    (
+        "manifest-no-version",
+        _edit_manifest(lambda m: m.pop("format_version") and None),
+        "manifest.json",
+        "unreadable manifest",
+    ),
+    (
+        "manifest-version-text",
+        _edit_manifest(_set("format_version", value="one")),
+        "manifest.json",
+        "unreadable manifest",
+    ),
+    (
+        "manifest-files-text",
+        _edit_manifest(_set("files", value="state.pt")),
+        "manifest.json",
+        "unreadable manifest",
+    ),
+    (
+        "manifest-entry-text",
+        _edit_manifest(_set("files", "state.pt", value="abc")),
+        "manifest.json",
+        "unreadable manifest",
+    ),
+    (
+        "manifest-lists-no-buffer",
+        _edit_manifest(lambda m: m["files"].pop("buffer.pt") and None),
+        "manifest.json",
+        "lists no buffer.pt",
+    ),
+    (
+        "manifest-size-edited",
+        _edit_manifest(_set("files", "state.pt", "bytes", value=12)),
+        "state.pt",
+        "manifest says 12",
+    ),
+    (
+        "manifest-hash-edited",
+        _edit_manifest(_set("files", "buffer.pt", "sha256", value="0" * 64)),
+        "buffer.pt",
+        "SHA-256 does not match",
+    ),
+    (
+        "newer-format-version",
+        _edit_manifest(_set("format_version", value=checkpoint.FORMAT_VERSION + 1)),
+        "",
+        "newer than this pursuit understands",
+    ),
+]
+
+
+def _damage_newest(run_dir: Path, damage: Callable[[Path], None], damaged: list[Path]) -> Path:
+    ckpts = checkpoint.list_checkpoints(run_dir / "checkpoints")
+    damage(ckpts[-1])
+    damaged.append(ckpts[-1])
+    return ckpts[-1]
+
+
+@pytest.mark.parametrize(
+    ("damage", "fname", "reason"), [d[1:] for d in DAMAGE], ids=[d[0] for d in DAMAGE]
+)
+def test_damage_is_caught_before_unpickling_and_resume_exits_3(
+    run_dir: Path, no_unpickling: list[Path], capsys, damage, fname, reason
+) -> None:
+    bad = _damage_newest(run_dir, damage, no_unpickling)
+    where = str(bad / fname) if fname else str(bad)
+    with pytest.raises(CheckpointError) as info:
+        checkpoint.load(bad)
+    assert where in str(info.value) and reason in str(info.value)
+    before = metrics(run_dir)
+
+    rc = main(train_argv(run_dir, resume="yes"))
+    err = capsys.readouterr().err
+    assert rc == EXIT_CHECKPOINT, err
+    assert where in err and reason in err and "--resume auto" in err
+    assert "Traceback" not in err
+    assert metrics(run_dir) == before  # refused before anything was touched
+
+
+@pytest.mark.parametrize(
+    "which", ["truncated-50%", "bit-flip-state-middle", "manifest-garbage", "newer-format-version"]
+)
+def test_resume_auto_uses_the_newest_valid_checkpoint_with_a_warning(
+    run_dir: Path, base: Path, no_unpickling: list[Path], capsys, which: str
+) -> None:
+    damage, _, reason = next(d[1:] for d in DAMAGE if d[0] == which)
+    older, bad = checkpoint.list_checkpoints(run_dir / "checkpoints")
+    _damage_newest(run_dir, damage, no_unpickling)
+    with pytest.warns(UserWarning, match=f"resuming from {older.name} instead") as rec:
+        rc = main(train_argv(run_dir, resume="auto"))
+    assert rc == 0, capsys.readouterr().err
+    msg = str(rec[0].message)
+    assert str(bad) in msg and reason in msg
+    # The fallback resumed the older checkpoint exactly: the same run as never damaged.
+    assert final_hashes(run_dir) == final_hashes(base)
+    assert metrics(run_dir) == metrics(base)
+
+
+def test_no_valid_checkpoint_is_refused_never_a_silent_fresh_start(
+    run_dir: Path, no_unpickling: list[Path], capsys
+) -> None:
+    for ckpt in checkpoint.list_checkpoints(run_dir / "checkpoints"):
+        _truncate(0.5)(ckpt)
+        no_unpickling.append(ckpt)
+    before = metrics(run_dir)
+    for mode in ("yes", "auto"):
+        rc = main(train_argv(run_dir, resume=mode))
+        err = capsys.readouterr().err
+        assert rc == EXIT_CHECKPOINT and "Traceback" not in err
+        assert ("no checkpoint verifies" in err) if mode == "auto" else ("--resume auto" in err)
+        assert metrics(run_dir) == before
+
+
+def test_resume_without_any_checkpoint_says_it_starts_again(
+    run_dir: Path, base: Path, capsys
+) -> None:
+    shutil.rmtree(run_dir / "checkpoints")
+    with pytest.warns(UserWarning, match="no checkpoint yet; training .* from the start"):
+        assert main(train_argv(run_dir, resume="yes")) == 0
+    assert final_hashes(run_dir) == final_hashes(base)  # a full run again, from the start
+
+
+# ------------------------------------------------------------------------ pickle payloads
+class _System:
+    def __init__(self, marker: Path) -> None:
+        self.marker = marker
+
+    def __reduce__(self) -> Any:
+        return (os.system, (f"touch {self.marker}",))
+
+
+class _Touch:
+    def __init__(self, marker: Path) -> None:
+        self.marker = marker
+
+    def __reduce__(self) -> Any:
+        return (pathlib.Path.touch, (pathlib.Path(self.marker),))
+
+
+def _torch_file(obj: Any, path: Path) -> None:
+    torch.save({"counters": obj}, path)
+
+
+def _raw_pickle(obj: Any, path: Path) -> None:
+    path.write_bytes(pickle.dumps({"counters": obj}, protocol=2))
+
+
+@pytest.mark.parametrize("payload", [_System, _Touch], ids=["os.system", "Path.touch"])
+@pytest.mark.parametrize("writer", [_torch_file, _raw_pickle], ids=["torch-zip", "raw-pickle"])
+def test_pickle_payload_with_a_valid_manifest_is_never_executed(
+    run_dir: Path, tmp_path: Path, capsys, payload, writer
+) -> None:
+    marker = tmp_path / "PWNED"
+    ckpt = checkpoint.list_checkpoints(run_dir / "checkpoints")[-1]
+    state = ckpt / "state.pt"
+    writer(payload(marker), state)
+    # Forge the manifest so the size and hash checks pass: only weights_only stands between.
+    m = json.loads((ckpt / checkpoint.MANIFEST).read_text())
+    m["files"]["state.pt"] = {
+        "bytes": state.stat().st_size,
+        "sha256": checkpoint.sha256_file(state),
+    }
+    (ckpt / checkpoint.MANIFEST).write_text(json.dumps(m))
+    checkpoint.verify(ckpt)  # the forgery is consistent
+
+    with pytest.raises(
+        CheckpointError, match=r"refused to load .*weights-only unpickler refused it"
+    ):
+        checkpoint.load(ckpt)
+    assert not marker.exists()
+    rc = main(train_argv(run_dir, resume="yes"))
+    err = capsys.readouterr().err
+    assert rc == EXIT_CHECKPOINT and str(state) in err and "Traceback" not in err
+    assert "weights_only` set to `False`" not in err  # no advice to switch the protection off
+    assert not marker.exists()
+
+
+# ------------------------------------------------------------------------ disk full
+class _FullFile:
+    """A file whose writes fail with ENOSPC once ``budget`` bytes are written."""
+
+    def __init__(self, fh: Any, budget: int) -> None:
+        self.fh, self.budget = fh, budget
+
+    def write(self, data: Any) -> int:
+        n = memoryview(data).nbytes
+        if n > self.budget:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        self.budget -= n
+        return self.fh.write(data)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.fh, name)
+
+    def __enter__(self) -> _FullFile:
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.fh.close()
+
+
+def _disk_full_at(monkeypatch: pytest.MonkeyPatch, fname: str, budget: int) -> None:
+    """The checkpoint writer's ``open`` of ``fname`` gets a disk with ``budget`` bytes free."""
+
+    def fake_open(path: Any, mode: str = "r", *a: Any, **kw: Any) -> Any:
+        fh = open(path, mode, *a, **kw)  # noqa: SIM115 (returned to the caller)
+        return _FullFile(fh, budget) if "w" in mode and Path(path).name == fname else fh
+
+    monkeypatch.setattr(checkpoint, "open", fake_open, raising=False)
+
+
+def _fsync_full(monkeypatch: pytest.MonkeyPatch, fname: str) -> None:
+    """os.fsync fails with ENOSPC for files named ``fname`` (delayed allocation: a full disk
+    often shows only at fsync)."""
+    real = os.fsync
+
+    def fake(fd: int) -> None:
+        target = os.readlink(f"/proc/self/fd/{fd}")
+        if target.endswith(f"/{fname}"):
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        real(fd)
+
+    monkeypatch.setattr(os, "fsync", fake)
+
+
+FULL = [
+    ("state.pt-at-first-byte", lambda mp: _disk_full_at(mp, "state.pt", 0)),
+    ("state.pt-half-way", lambda mp: _disk_full_at(mp, "state.pt", 450_000)),
+    ("buffer.pt-half-way", lambda mp: _disk_full_at(mp, "buffer.pt", 500_000)),
+    ("manifest", lambda mp: _disk_full_at(mp, checkpoint.MANIFEST, 10)),
+    ("fsync-buffer.pt", lambda mp: _fsync_full(mp, "buffer.pt")),
+    ("fsync-metrics", lambda mp: _fsync_full(mp, "metrics.csv")),
+]
+
+
+@pytest.mark.parametrize("fault", [f[1] for f in FULL], ids=[f[0] for f in FULL])
+def test_disk_full_during_a_save_keeps_the_previous_checkpoint(
+    tmp_path: Path, base: Path, capsys, monkeypatch: pytest.MonkeyPatch, fault
+) -> None:
+    run_dir = tmp_path / "run"
+    train(run_config(episodes=20), run_dir, progress=False)
+    (run_dir / "DONE").unlink()
+    good = newest(run_dir)
+    with monkeypatch.context() as mp:
+        fault(mp)
+        rc = main(train_argv(run_dir, resume="yes"))  # the save at episode 40 hits the full disk
+    err = capsys.readouterr().err
+    assert rc == EXIT_CHECKPOINT, err
+    assert "No space left on device" in err and "previous checkpoints are kept" in err
+    assert str(run_dir) in err and "Traceback" not in err
+    assert newest(run_dir) == good  # still the newest, and it verifies
+    checkpoint.verify(good)
+    assert not temporaries(run_dir)  # nothing half-written left behind
+    # Space freed: the run resumes from the kept checkpoint and ends as if nothing happened.
+    assert main(train_argv(run_dir, resume="yes")) == 0
+    assert final_hashes(run_dir) == final_hashes(base)
+    assert metrics(run_dir) == metrics(base)
+
+
+def test_end_to_end_refusal_and_fallback_in_child_processes(
+    base: Path, tmp_path: Path, children
+) -> None:
+    dirs = {}
+    for mode in ("yes", "auto"):
+        d = dirs[mode] = tmp_path / mode
+        shutil.copytree(base, d)
+        (d / "DONE").unlink()
+        _truncate(0.5)(checkpoint.list_checkpoints(d / "checkpoints")[-1])
+    kids = {m: children.start(pursuit_cmd(train_argv(d, resume=m))) for m, d in dirs.items()}
+    refused, fallback = kids["yes"], kids["auto"]
+    assert refused.wait() == EXIT_CHECKPOINT
+    assert "truncated" in refused.stderr() and "Traceback" not in refused.stderr()
+    assert fallback.wait() == 0, fallback.stderr()
+    err = fallback.stderr()
+    assert "pursuit: warning: " in err and "resuming from ckpt-" in err
+    assert "Traceback" not in err and "warnings.warn" not in err
+    assert final_hashes(dirs["auto"]) == final_hashes(base)
