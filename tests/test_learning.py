@@ -13,8 +13,16 @@ from pursuit.evaluate import evaluate
 from pursuit.runconfig import load_run
 from pursuit.train import train
 
-TRAIN = {"episodes": 600, "num_envs": 50, "batch_size": 256, "buffer_size": 50_000, "warmup": 2500,
-         "update_every": 25, "checkpoint_every": 10_000, "threads": 1}  # fmt: skip
+TRAIN = {
+    "episodes": 600,
+    "num_envs": 50,
+    "batch_size": 256,
+    "buffer_size": 50_000,
+    "warmup": 2500,
+    "update_every": 25,
+    "checkpoint_every": 10_000,
+    "threads": 1,
+}
 
 
 @pytest.fixture(scope="module")
@@ -24,9 +32,18 @@ def random_rate() -> float:
 
 
 @pytest.mark.parametrize("algo", ["imddpg", "maddpg", "a2maddpg"])
-def test_pursuer_learns_to_capture_a_still_evader(tmp_path: Path, algo: str, random_rate: float) -> None:
-    run = load_run("smoke", overrides={"pursuers": algo, "evaders": "still",
-                                       "scenario": {"preset": "chase1v1"}, "train": TRAIN})  # fmt: skip
+def test_pursuer_learns_to_capture_a_still_evader(
+    tmp_path: Path, algo: str, random_rate: float
+) -> None:
+    run = load_run(
+        "smoke",
+        overrides={
+            "pursuers": algo,
+            "evaders": "still",
+            "scenario": {"preset": "chase1v1"},
+            "train": TRAIN,
+        },
+    )
     train(run, tmp_path / algo, progress=False)
     learned = evaluate(tmp_path / algo, "still", episodes=400, seed=7).summary["success_rate"]
     assert random_rate < 0.35

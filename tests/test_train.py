@@ -13,13 +13,22 @@ from pursuit.errors import CheckpointError, NumericalError, UsageError
 from pursuit.runconfig import load_run
 from pursuit.train import Trainer, train
 
-SMALL = {"episodes": 40, "num_envs": 10, "batch_size": 32, "buffer_size": 2000, "warmup": 200,
-         "checkpoint_every": 20, "log_every": 10, "threads": 1}  # fmt: skip
+SMALL = {
+    "episodes": 40,
+    "num_envs": 10,
+    "batch_size": 32,
+    "buffer_size": 2000,
+    "warmup": 200,
+    "checkpoint_every": 20,
+    "log_every": 10,
+    "threads": 1,
+}
 
 
 def _run(algo: str = "a2maddpg", evaders: str = "maddpg", **train_kw):
-    return load_run("smoke", overrides={"pursuers": algo, "evaders": evaders,
-                                        "train": {**SMALL, **train_kw}})  # fmt: skip
+    return load_run(
+        "smoke", overrides={"pursuers": algo, "evaders": evaders, "train": {**SMALL, **train_kw}}
+    )
 
 
 def _final_hash(res) -> dict:
@@ -66,9 +75,15 @@ def test_run_dir_refuses_a_different_run(tmp_path: Path) -> None:
         train(_run("maddpg", episodes=10), tmp_path / "x", progress=False)
     with pytest.raises(UsageError, match="--resume"):
         train(_run(episodes=10), tmp_path / "x", progress=False)
-    with pytest.raises(CheckpointError, match="learner.gamma"):
-        run = load_run("smoke", overrides={"pursuers": "a2maddpg", "learner": {"gamma": 0.9},
-                                           "train": {**SMALL, "episodes": 10}})  # fmt: skip
+    with pytest.raises(CheckpointError, match=r"learner\.gamma"):
+        run = load_run(
+            "smoke",
+            overrides={
+                "pursuers": "a2maddpg",
+                "learner": {"gamma": 0.9},
+                "train": {**SMALL, "episodes": 10},
+            },
+        )
         train(run, tmp_path / "x", resume=True, progress=False)
     train(_run("maddpg", episodes=10), tmp_path / "x", overwrite=True, progress=False)
 
@@ -82,7 +97,7 @@ def test_nan_weight_is_caught_and_last_checkpoint_kept(tmp_path: Path) -> None:
     good = t.save()
     with torch.no_grad():
         t.learner.teams["pursuer"].critic.layers[0].weight[1, 0, 0] = float("nan")
-    with pytest.raises(NumericalError, match="pursuer parameter 'critic.layers.0.weight'"):
+    with pytest.raises(NumericalError, match=r"pursuer parameter 'critic\.layers\.0\.weight'"):
         for _ in range(12):  # an update round is due every 10 vec steps
             before = t.c.env_steps
             t.collect()
@@ -101,7 +116,9 @@ def test_nan_reward_from_env_is_caught(tmp_path: Path, monkeypatch: pytest.Monke
         return out
 
     monkeypatch.setattr(t.env, "step", bad_step)
-    with pytest.raises(NumericalError, match=r"reward nan from the environment \(env 2, pursuer_1\)"):
+    with pytest.raises(
+        NumericalError, match=r"reward nan from the environment \(env 2, pursuer_1\)"
+    ):
         t.collect()
 
 

@@ -11,8 +11,10 @@ import numpy as np
 from pursuit.errors import UsageError
 
 #: (limit, usage) files of the cgroup v2 and v1 memory controllers.
-CGROUP_MEMORY = (("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current"),
-                 ("/sys/fs/cgroup/memory/memory.limit_in_bytes", "/sys/fs/cgroup/memory/memory.usage_in_bytes"))  # fmt: skip
+CGROUP_MEMORY = (
+    ("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current"),
+    ("/sys/fs/cgroup/memory/memory.limit_in_bytes", "/sys/fs/cgroup/memory/memory.usage_in_bytes"),
+)
 
 
 def _cgroup_room() -> int | None:
@@ -60,8 +62,9 @@ class ReplayBuffer:
     True only for terminations, so time-limit truncations bootstrap.
     """
 
-    def __init__(self, capacity: int, team_shapes: dict[str, tuple[int, int]], num_agents: int,
-                 seed: Any = 0) -> None:  # fmt: skip
+    def __init__(
+        self, capacity: int, team_shapes: dict[str, tuple[int, int]], num_agents: int, seed: Any = 0
+    ) -> None:
         self.capacity = int(capacity)
         self.team_shapes = dict(team_shapes)
         self.num_agents = num_agents
@@ -86,7 +89,9 @@ class ReplayBuffer:
         self.rng = np.random.default_rng(seed)
 
     @staticmethod
-    def estimate_bytes(capacity: int, team_shapes: dict[str, tuple[int, int]], num_agents: int) -> int:
+    def estimate_bytes(
+        capacity: int, team_shapes: dict[str, tuple[int, int]], num_agents: int
+    ) -> int:
         per = sum(2 * n * d * 4 for n, d in team_shapes.values()) + num_agents * (2 * 4 + 4) + 1
         return int(capacity) * per
 
@@ -97,8 +102,14 @@ class ReplayBuffer:
     def __len__(self) -> int:
         return self.size
 
-    def add(self, obs: dict[str, np.ndarray], act: np.ndarray, rew: np.ndarray,
-            next_obs: dict[str, np.ndarray], term: np.ndarray) -> None:  # fmt: skip
+    def add(
+        self,
+        obs: dict[str, np.ndarray],
+        act: np.ndarray,
+        rew: np.ndarray,
+        next_obs: dict[str, np.ndarray],
+        term: np.ndarray,
+    ) -> None:
         """Append a batch of E transitions (leading axis E on every argument)."""
         e = act.shape[0]
         if e > self.capacity:  # keep the newest
@@ -138,7 +149,9 @@ class ReplayBuffer:
             raise ValueError(f"buffer holds {n} transitions, capacity is {self.capacity}")
         for k, v in state["arrays"].items():
             if self.data[k].shape[1:] != v.shape[1:]:
-                raise ValueError(f"buffer array {k}: shape {v.shape[1:]} != {self.data[k].shape[1:]}")
+                raise ValueError(
+                    f"buffer array {k}: shape {v.shape[1:]} != {self.data[k].shape[1:]}"
+                )
             self.data[k][:n] = v
         self.ptr, self.size = int(state["ptr"]), n
         self.rng.bit_generator.state = state["rng"]

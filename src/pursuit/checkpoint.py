@@ -12,6 +12,7 @@ Older checkpoints are pruned only after the new one verifies.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import os
@@ -167,7 +168,13 @@ def _discard(path: Path) -> None:
 
 
 # --------------------------------------------------------------------------- save
-def save(ckpt_root: Path, name: str, parts: dict[str, Any], meta: dict[str, Any], keep: int) -> Path:
+def _torch_save(obj: Any, fh: Any) -> None:
+    torch.save(obj, fh)
+
+
+def save(
+    ckpt_root: Path, name: str, parts: dict[str, Any], meta: dict[str, Any], keep: int
+) -> Path:
     """Atomically write checkpoint ``name`` with ``parts`` {"state.pt": tree, "buffer.pt": tree}.
 
     Returns the final folder. Raises CheckpointError (with the path) if the disk is full
@@ -184,12 +191,21 @@ def save(ckpt_root: Path, name: str, parts: dict[str, Any], meta: dict[str, Any]
         for fname, tree in parts.items():
             obj = to_saveable(tree)
             hashes[fname] = content_hash(obj)
-            _write_file(tmp / fname, lambda fh, obj=obj: torch.save(obj, fh))
+            _write_file(tmp / fname, functools.partial(_torch_save, obj))
             if _save_hook is not None:
                 _save_hook(fname)
-            files[fname] = {"bytes": (tmp / fname).stat().st_size, "sha256": sha256_file(tmp / fname)}
-        manifest = {"format_version": FORMAT_VERSION, "name": name, "created": time.time(),
-                    "files": files, "content_sha256": hashes, "meta": meta}  # fmt: skip
+            files[fname] = {
+                "bytes": (tmp / fname).stat().st_size,
+                "sha256": sha256_file(tmp / fname),
+            }
+        manifest = {
+            "format_version": FORMAT_VERSION,
+            "name": name,
+            "created": time.time(),
+            "files": files,
+            "content_sha256": hashes,
+            "meta": meta,
+        }
         text = json.dumps(manifest, indent=2, sort_keys=True).encode()
         _write_file(tmp / MANIFEST, lambda fh: fh.write(text))
         if _save_hook is not None:
@@ -201,8 +217,10 @@ def save(ckpt_root: Path, name: str, parts: dict[str, Any], meta: dict[str, Any]
         _fsync_dir(ckpt_root)
     except OSError as exc:
         shutil.rmtree(tmp, ignore_errors=True)
-        raise CheckpointError(f"{final}: could not write the checkpoint ({exc.strerror or exc}); "
-                              "the previous checkpoints are kept") from None  # fmt: skip
+        raise CheckpointError(
+            f"{final}: could not write the checkpoint ({exc.strerror or exc}); "
+            "the previous checkpoints are kept"
+        ) from None
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
@@ -265,10 +283,14 @@ def verify(path: Path) -> dict[str, Any]:
         if not isinstance(files, dict) or not all(isinstance(v, dict) for v in files.values()):
             raise TypeError("'files' is not a table of tables")
     except (ValueError, KeyError, TypeError) as exc:
-        raise CheckpointError(f"{mpath}: unreadable manifest ({type(exc).__name__}: {exc})") from None
+        raise CheckpointError(
+            f"{mpath}: unreadable manifest ({type(exc).__name__}: {exc})"
+        ) from None
     if version > FORMAT_VERSION:
-        raise CheckpointError(f"{path}: format version {version} is newer than this pursuit "
-                              f"understands ({FORMAT_VERSION}); upgrade pursuit")  # fmt: skip
+        raise CheckpointError(
+            f"{path}: format version {version} is newer than this pursuit "
+            f"understands ({FORMAT_VERSION}); upgrade pursuit"
+        )
     for fname in FILES:
         if fname not in files:
             raise CheckpointError(f"{mpath}: lists no {fname} (manifest edited?)")
@@ -277,8 +299,10 @@ def verify(path: Path) -> dict[str, Any]:
             raise CheckpointError(f"{fpath}: missing")
         size = fpath.stat().st_size
         if size != files[fname].get("bytes"):
-            raise CheckpointError(f"{fpath}: {size} bytes, manifest says {files[fname].get('bytes')} "
-                                  "(truncated or modified)")  # fmt: skip
+            raise CheckpointError(
+                f"{fpath}: {size} bytes, manifest says {files[fname].get('bytes')} "
+                "(truncated or modified)"
+            )
         if sha256_file(fpath) != files[fname].get("sha256"):
             raise CheckpointError(f"{fpath}: SHA-256 does not match the manifest (corrupted)")
     return manifest
@@ -300,7 +324,9 @@ def load(path: Path, files: tuple[str, ...] = FILES) -> dict[str, Any]:
         try:
             obj = torch.load(path / fname, map_location="cpu", weights_only=True)
         except Exception as exc:  # an unsafe or malformed pickle
-            raise CheckpointError(f"{path / fname}: refused to load ({_load_reason(exc)})") from None
+            raise CheckpointError(
+                f"{path / fname}: refused to load ({_load_reason(exc)})"
+            ) from None
         out[fname] = from_saveable(obj)
     return out
 
@@ -331,8 +357,9 @@ def latest(ckpt_root: Path, auto: bool = False) -> Path | None:
         return found[-1]
     except CheckpointError as exc:
         if not auto:
-            raise CheckpointError(f"{exc}. Use --resume auto to fall back to the newest valid "
-                                  "checkpoint") from None  # fmt: skip
+            raise CheckpointError(
+                f"{exc}. Use --resume auto to fall back to the newest valid checkpoint"
+            ) from None
         for older in reversed(found[:-1]):
             if _is_valid(older):
                 warnings.warn(f"{exc}; resuming from {older.name} instead", stacklevel=2)

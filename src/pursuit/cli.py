@@ -29,8 +29,13 @@ class _Parser(argparse.ArgumentParser):
 
 def _add_scenario(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenario", default="paper", help="preset name or TOML file (default: paper)")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="scenario override, e.g. --set num_obstacles=3 --set pursuer.max_speed=1.2")  # fmt: skip
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="scenario override, e.g. --set num_obstacles=3 --set pursuer.max_speed=1.2",
+    )
 
 
 def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
@@ -81,7 +86,7 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
 def _run_overrides(args: argparse.Namespace) -> dict[str, Any]:
     """CLI flags → a nested override dict for :func:`pursuit.runconfig.load_run`."""
     ov = parse_overrides(args.set)
-    for flag, key in (("pursuers", None), ("evaders", None)):
+    for flag in ("pursuers", "evaders"):
         if getattr(args, flag) is not None:
             ov[flag] = getattr(args, flag)
     train = ov.setdefault("train", {})
@@ -100,11 +105,18 @@ def _cmd_train(args: argparse.Namespace) -> int:
     from pursuit.train import train
 
     run = load_run(args.preset, args.config, _run_overrides(args))
-    resume: bool | str = {"no": False, "yes": True, "auto": "auto"}[args.resume]
-    res = train(run, Path(args.run_dir), resume=resume, overwrite=args.overwrite,
-                progress=not args.no_progress)  # fmt: skip
-    print(f"trained {res.episodes} episodes ({res.updates} update rounds, {res.env_steps:,} env "
-          f"steps) in {res.seconds:.1f} s")  # fmt: skip
+    resume: bool | str = {"no": False, "yes": True}.get(args.resume, "auto")
+    res = train(
+        run,
+        Path(args.run_dir),
+        resume=resume,
+        overwrite=args.overwrite,
+        progress=not args.no_progress,
+    )
+    print(
+        f"trained {res.episodes} episodes ({res.updates} update rounds, {res.env_steps:,} env "
+        f"steps) in {res.seconds:.1f} s"
+    )
     print(f"run folder: {res.run_dir}  (metrics.csv, checkpoints/, tb/, config.toml)")
     return 0
 
@@ -114,13 +126,29 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 
     from pursuit.evaluate import evaluate
 
-    res = evaluate(args.pursuers_from, args.evaders_from, scenario=args.scenario,
-                   episodes=args.episodes, seed=args.seed, overrides=parse_overrides(args.set),
-                   progress=not args.no_progress)  # fmt: skip
+    res = evaluate(
+        args.pursuers_from,
+        args.evaders_from,
+        scenario=args.scenario,
+        episodes=args.episodes,
+        seed=args.seed,
+        overrides=parse_overrides(args.set),
+        progress=not args.no_progress,
+    )
     s = res.summary
-    print(f"{s['episodes']} episodes, pursuers {s['pursuers']} vs evaders {s['evaders']}, seed {s['seed']}")
-    for key in ("success_rate", "first_capture_step", "capture_events", "return_pursuers",
-                "return_evaders", "collision_rate_pursuers", "collision_rate_evaders"):  # fmt: skip
+    print(
+        f"{s['episodes']} episodes, pursuers {s['pursuers']} vs evaders {s['evaders']}, "
+        f"seed {s['seed']}"
+    )
+    for key in (
+        "success_rate",
+        "first_capture_step",
+        "capture_events",
+        "return_pursuers",
+        "return_evaders",
+        "collision_rate_pursuers",
+        "collision_rate_evaders",
+    ):
         v = s[key]
         print(f"  {key:24s} {v['mean']:9.3f}  [{v['lo']:.3f}, {v['hi']:.3f}]  (n={v['n']})")
     if args.json:
@@ -133,9 +161,15 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 def _cmd_render(args: argparse.Namespace) -> int:
     from pursuit.render import render_players
 
-    render_players(args.pursuers_from, args.evaders_from, scenario=args.scenario,
-                   overrides=parse_overrides(args.set), seed=args.seed, out=Path(args.out),
-                   animate=not args.no_animation)  # fmt: skip
+    render_players(
+        args.pursuers_from,
+        args.evaders_from,
+        scenario=args.scenario,
+        overrides=parse_overrides(args.set),
+        seed=args.seed,
+        out=Path(args.out),
+        animate=not args.no_animation,
+    )
     return 0
 
 
@@ -143,12 +177,22 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     from pursuit.errors import EXIT_PARTIAL
     from pursuit.experiments.reproduce import reproduce
 
-    res = reproduce(args.experiments, scale=args.scale, seeds=args.seeds, out=args.out,
-                    backend=args.backend, address=args.address, workers=args.workers,
-                    device=args.device)  # fmt: skip
+    res = reproduce(
+        args.experiments,
+        scale=args.scale,
+        seeds=args.seeds,
+        out=args.out,
+        backend=args.backend,
+        address=args.address,
+        workers=args.workers,
+        device=args.device,
+    )
     if res["failed"]:
-        print(f"pursuit: {len(res['failed'])} runs failed: {', '.join(res['failed'])}; the "
-              f"report uses the others. Rerun the same command to retry only them.", file=sys.stderr)  # fmt: skip
+        print(
+            f"pursuit: {len(res['failed'])} runs failed: {', '.join(res['failed'])}; the "
+            f"report uses the others. Rerun the same command to retry only them.",
+            file=sys.stderr,
+        )
         return EXIT_PARTIAL
     print(f"report: {res['report']}")
     return 0
@@ -164,19 +208,26 @@ def _cmd_report(args: argparse.Namespace) -> int:
 def build_parser() -> argparse.ArgumentParser:
     from pursuit import __version__
 
-    parser = _Parser(prog="pursuit", description=__doc__.splitlines()[0],
-                     formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    parser = _Parser(
+        prog="pursuit",
+        description=__doc__.splitlines()[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     parser.add_argument("--version", action="version", version=f"pursuit {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
-    p = sub.add_parser("demo", help="the main job on an embedded default; prints where outputs went")
+    p = sub.add_parser(
+        "demo", help="the main job on an embedded default; prints where outputs went"
+    )
     p.add_argument("--out", default="demo-output", help="output folder (default: demo-output)")
     p.add_argument("--seed", type=int, default=0, help="seed of the scripted baselines")
     p.add_argument("--seeds", type=int, default=2, help="training seeds of the reproduction")
     p.add_argument("--baselines-only", action="store_true", help="skip the smoke reproduction")
     p.set_defaults(handler=_cmd_demo)
 
-    p = sub.add_parser("rollout", help="play one episode with scripted policies; figure + animation")
+    p = sub.add_parser(
+        "rollout", help="play one episode with scripted policies; figure + animation"
+    )
     _add_scenario(p)
     p.add_argument("--pursuers", default="greedy", help="greedy | flee | still | random")
     p.add_argument("--evaders", default="flee", help="greedy | flee | still | random")
@@ -185,31 +236,48 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-animation", action="store_true", help="skip the GIF")
     p.set_defaults(handler=_cmd_rollout)
 
-    p = sub.add_parser("train", help="train one algorithm per team; writes a run folder",
-                       description="Train pursuers and evaders (an algorithm or a scripted "
-                       "policy per team). Precedence: --preset < --config < --set < flags.")  # fmt: skip
+    p = sub.add_parser(
+        "train",
+        help="train one algorithm per team; writes a run folder",
+        description="Train pursuers and evaders (an algorithm or a scripted "
+        "policy per team). Precedence: --preset < --config < --set < flags.",
+    )
     p.add_argument("--pursuers", help="imddpg | maddpg | a2maddpg | greedy | flee | still | random")
     p.add_argument("--evaders", help="imddpg | maddpg | a2maddpg | greedy | flee | still | random")
     p.add_argument("--preset", default="paper", help="smoke | quick | paper (default: paper)")
     p.add_argument("--config", help="a run TOML file (tables: scenario, learner, train)")
     p.add_argument("--scenario", help="scenario preset or TOML file (default: the preset's)")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override, e.g. --set learner.gamma=0.9 --set scenario.num_obstacles=3")  # fmt: skip
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override, e.g. --set learner.gamma=0.9 --set scenario.num_obstacles=3",
+    )
     p.add_argument("--episodes", type=int)
     p.add_argument("--seed", type=int)
     p.add_argument("--num-envs", type=int, dest="num_envs")
     p.add_argument("--device", help="cpu | cuda | cuda:N")
     p.add_argument("--run-dir", required=True, help="the run folder to create (or resume)")
-    p.add_argument("--resume", nargs="?", const="yes", default="no", choices=["no", "yes", "auto"],
-                   help="continue the run in --run-dir; 'auto' falls back to the newest valid "
-                   "checkpoint if the newest is damaged")  # fmt: skip
+    p.add_argument(
+        "--resume",
+        nargs="?",
+        const="yes",
+        default="no",
+        choices=["no", "yes", "auto"],
+        help="continue the run in --run-dir; 'auto' falls back to the newest valid "
+        "checkpoint if the newest is damaged",
+    )
     p.add_argument("--overwrite", action="store_true", help="delete the run in --run-dir first")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(handler=_cmd_train)
 
-    p = sub.add_parser("reproduce", help="rerun the paper's experiments; tables, figures, report.md",
-                       description="Train the experiment grid, evaluate it and write the report. "
-                       "Rerunning continues where it stopped; finished runs are reused.")  # fmt: skip
+    p = sub.add_parser(
+        "reproduce",
+        help="rerun the paper's experiments; tables, figures, report.md",
+        description="Train the experiment grid, evaluate it and write the report. "
+        "Rerunning continues where it stopped; finished runs are reused.",
+    )
     p.add_argument("experiments", nargs="+", metavar="EXP", help="exp1 … exp5, or all")
     p.add_argument("--scale", default="smoke", help="smoke | quick | paper (default: smoke)")
     p.add_argument("--seeds", type=int, default=1, help="training seeds per algorithm (default 1)")
@@ -224,8 +292,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("dir", help="the folder given to reproduce --out")
     p.set_defaults(handler=_cmd_report)
 
-    for name, helptext in (("evaluate", "evaluate players on paired random episodes (95 % CIs)"),
-                           ("render", "draw one episode of two players: PNG + GIF")):  # fmt: skip
+    for name, helptext in (
+        ("evaluate", "evaluate players on paired random episodes (95 % CIs)"),
+        ("render", "draw one episode of two players: PNG + GIF"),
+    ):
         p = sub.add_parser(name, help=helptext)
         p.add_argument("--pursuers-from", required=True, help="run folder or scripted policy name")
         p.add_argument("--evaders-from", required=True, help="run folder or scripted policy name")
@@ -264,8 +334,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         if code is None or os.environ.get("PURSUIT_DEBUG"):
             traceback.print_exc()
             if code is None:
-                print(f"pursuit: internal error ({type(exc).__name__}); please report it",
-                      file=sys.stderr)  # fmt: skip
+                print(
+                    f"pursuit: internal error ({type(exc).__name__}); please report it",
+                    file=sys.stderr,
+                )
                 return EXIT_INTERNAL
         print(f"pursuit: error: {exc}", file=sys.stderr)
         return code

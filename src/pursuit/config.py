@@ -13,7 +13,6 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
-import tomllib
 import types
 import typing
 from collections.abc import Mapping
@@ -21,6 +20,8 @@ from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any, Literal, TypeVar, get_args, get_origin
+
+import tomllib
 
 __all__ = [
     "ConfigError",
@@ -120,12 +121,12 @@ def _coerce(path: str, value: Any, tp: Any, bound: Bound | None) -> Any:
             choices = ", ".join(repr(a) for a in allowed)
             raise ConfigError(path, f"{value!r} is not one of {choices}{hint}")
         return value
-    if dataclasses.is_dataclass(tp):
+    if isinstance(tp, type) and dataclasses.is_dataclass(tp):
         if isinstance(value, tp):
             return value
         if not isinstance(value, Mapping):
             raise ConfigError(path, f"expected a table, got {type(value).__name__} {value!r}")
-        return build(tp, value, path)  # type: ignore[arg-type]
+        return build(tp, value, path)
     if tp is bool:
         if not isinstance(value, bool):
             raise ConfigError(path, f"expected true or false, got {value!r}")
@@ -156,13 +157,18 @@ def _coerce(path: str, value: Any, tp: Any, bound: Bound | None) -> Any:
             return tuple(_coerce(f"{path}[{i}]", v, args[0], bound) for i, v in enumerate(value))
         if len(value) != len(args):
             raise ConfigError(path, f"expected {len(args)} values, got {len(value)}: {value!r}")
-        return tuple(_coerce(f"{path}[{i}]", v, a, bound) for i, (v, a) in enumerate(zip(value, args)))
+        return tuple(
+            _coerce(f"{path}[{i}]", v, a, bound) for i, (v, a) in enumerate(zip(value, args))
+        )
     if origin in (dict, Mapping, typing.Mapping):
         key_t, val_t = get_args(tp)
         if not isinstance(value, Mapping):
             raise ConfigError(path, f"expected a table, got {value!r}")
         return types.MappingProxyType(
-            {_coerce(path, k, key_t, None): _coerce(f"{path}.{k}", v, val_t, bound) for k, v in value.items()}
+            {
+                _coerce(path, k, key_t, None): _coerce(f"{path}.{k}", v, val_t, bound)
+                for k, v in value.items()
+            }
         )
     raise TypeError(f"unsupported config annotation {tp!r} at {path}")
 
@@ -193,7 +199,9 @@ def build(cls: type[T], data: Mapping[str, Any] | None = None, path: str = "") -
     try:
         obj = cls(**kwargs)
     except ConfigError as exc:
-        raise ConfigError(f"{path}.{exc.path}" if path and exc.path else exc.path or path, exc.message) from None
+        raise ConfigError(
+            f"{path}.{exc.path}" if path and exc.path else exc.path or path, exc.message
+        ) from None
     return obj
 
 
@@ -296,7 +304,9 @@ class ScenarioConfig:
                 if r <= 0:
                     raise ConfigError(f"{p}.r", f"radius {r} out of range; allowed (0, inf)")
                 if abs(x) > self.half or abs(y) > self.half:
-                    raise ConfigError(p, f"centre ({x}, {y}) outside the arena [-{self.half:g}, {self.half:g}]²")
+                    raise ConfigError(
+                        p, f"centre ({x}, {y}) outside the arena [-{self.half:g}, {self.half:g}]²"
+                    )
         names = set(self.agent_names)
         for table in ("initial_positions", "initial_headings"):
             values = getattr(self, table)
@@ -304,7 +314,10 @@ class ScenarioConfig:
                 if name not in names:
                     near = difflib.get_close_matches(name, sorted(names), n=1)
                     hint = f"; did you mean {near[0]!r}?" if near else ""
-                    raise ConfigError(f"{table}.{name}", f"no such agent{hint} (agents: {', '.join(self.agent_names)})")
+                    raise ConfigError(
+                        f"{table}.{name}",
+                        f"no such agent{hint} (agents: {', '.join(self.agent_names)})",
+                    )
                 if table == "initial_positions":
                     for axis, c in zip("xy", v):
                         check_bound(f"{table}.{name}.{axis}", c, Bound(-self.half, self.half))
@@ -317,7 +330,10 @@ class ScenarioConfig:
                 f"allowed [0, {self.half:g})",
             )
         if self.pursuer.attack_range <= 0:
-            raise ConfigError("pursuer.attack_range", f"{self.pursuer.attack_range} out of range; allowed (0, inf)")
+            raise ConfigError(
+                "pursuer.attack_range",
+                f"{self.pursuer.attack_range} out of range; allowed (0, inf)",
+            )
         self._check_room()
 
     def _check_room(self) -> None:

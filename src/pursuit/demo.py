@@ -79,8 +79,13 @@ def summary_markdown(summary: dict[str, Any]) -> str:
 
 
 # --------------------------------------------------------------------------- the job
-def run_demo(out: Path, seed: int = 0, episodes: int = EVAL_EPISODES, seeds: int = 2,
-             reproduction: bool = True) -> dict[str, Path]:  # fmt: skip
+def run_demo(
+    out: Path,
+    seed: int = 0,
+    episodes: int = EVAL_EPISODES,
+    seeds: int = 2,
+    reproduction: bool = True,
+) -> dict[str, Path]:
     """The smoke-scale reproduction, scripted rollouts (paper, exp3) and the greedy-vs-random
     evaluation, into ``out``. Prints progress and, at the end, where every output went;
     returns the main paths.

@@ -41,7 +41,10 @@ class TeamActor:
 
     @torch.no_grad()
     def act(self, obs_team: np.ndarray) -> np.ndarray:
-        x = torch.as_tensor(np.asarray(obs_team, np.float32), device=self.learner.device) * self.scale
+        x = (
+            torch.as_tensor(np.asarray(obs_team, np.float32), device=self.learner.device)
+            * self.scale
+        )
         return self.actor(x.transpose(0, 1)).transpose(0, 1).cpu().numpy()
 
 
@@ -83,8 +86,13 @@ def load_policy(run_dir: str | Path, device: str = "cpu", auto: bool = True) -> 
     """The policies of the newest valid checkpoint of a run folder."""
     run_dir = Path(run_dir)
     run = read_config(run_dir)
-    run = RunConfig(scenario=run.scenario, pursuers=run.pursuers, evaders=run.evaders,
-                    learner=run.learner, train=_with_device(run, device))  # fmt: skip
+    run = RunConfig(
+        scenario=run.scenario,
+        pursuers=run.pursuers,
+        evaders=run.evaders,
+        learner=run.learner,
+        train=_with_device(run, device),
+    )
     path = checkpoint.latest(run_dir / "checkpoints", auto=auto)
     if path is None:
         raise CheckpointError(f"{run_dir}: no checkpoint yet (train first)")
@@ -101,10 +109,14 @@ def _with_device(run: RunConfig, device: str) -> Any:
 
 def compatibility(a: ScenarioConfig, b: ScenarioConfig) -> dict[str, tuple[Any, Any]]:
     """Fields that must agree for a policy trained in ``a`` to act in ``b``."""
-    return {f: (getattr(a, f), getattr(b, f)) for f in COMPAT_FIELDS if getattr(a, f) != getattr(b, f)}
+    return {
+        f: (getattr(a, f), getattr(b, f)) for f in COMPAT_FIELDS if getattr(a, f) != getattr(b, f)
+    }
 
 
-def team_player(spec: str | Path, team: str, scenario: ScenarioConfig, rng: np.random.Generator) -> Any:
+def team_player(
+    spec: str | Path, team: str, scenario: ScenarioConfig, rng: np.random.Generator
+) -> Any:
     """A scripted policy name, or a run folder whose ``team`` policy is taken."""
     if str(spec) in SCRIPTED:
         return make_scripted(str(spec), team, scenario, rng=rng)
@@ -114,13 +126,17 @@ def team_player(spec: str | Path, team: str, scenario: ScenarioConfig, rng: np.r
 
         near = difflib.get_close_matches(str(spec), SCRIPTED, n=1)
         hint = f"; did you mean {near[0]!r}?" if near else ""
-        raise UsageError(f"--{team}s-from: {str(spec)!r} is unknown{hint} (a run folder, or one "
-                         f"of {', '.join(SCRIPTED)})")  # fmt: skip
+        raise UsageError(
+            f"--{team}s-from: {str(spec)!r} is unknown{hint} (a run folder, or one "
+            f"of {', '.join(SCRIPTED)})"
+        )
     policy = load_policy(path)
     diff = compatibility(policy.scenario, scenario)
     if diff:
-        raise CheckpointError(f"{path}: trained for another scenario: "
-                              + ", ".join(f"{k}: {x} → {y}" for k, (x, y) in diff.items()))  # fmt: skip
+        raise CheckpointError(
+            f"{path}: trained for another scenario: "
+            + ", ".join(f"{k}: {x} → {y}" for k, (x, y) in diff.items())
+        )
     return policy.team(team)
 
 
@@ -130,8 +146,15 @@ class EvalResult:
     summary: dict[str, Any]
 
 
-def play(pursuers: Any, evaders: Any, scenario: ScenarioConfig, episodes: int, seed: int,
-         chunk: int = 1000, progress: bool = False) -> dict[str, np.ndarray]:  # fmt: skip
+def play(
+    pursuers: Any,
+    evaders: Any,
+    scenario: ScenarioConfig,
+    episodes: int,
+    seed: int,
+    chunk: int = 1000,
+    progress: bool = False,
+) -> dict[str, np.ndarray]:
     """Per-episode metrics of ``episodes`` paired episodes (episode k = env index k)."""
     from tqdm.auto import tqdm
 
@@ -200,9 +223,15 @@ def summarize(rows: Mapping[str, np.ndarray]) -> dict[str, Any]:
     }
 
 
-def evaluate(pursuers: str | Path, evaders: str | Path, scenario: str | Path | ScenarioConfig | None = None,
-             episodes: int = 1000, seed: int = 0, overrides: Mapping[str, Any] | None = None,
-             progress: bool = False) -> EvalResult:  # fmt: skip
+def evaluate(
+    pursuers: str | Path,
+    evaders: str | Path,
+    scenario: str | Path | ScenarioConfig | None = None,
+    episodes: int = 1000,
+    seed: int = 0,
+    overrides: Mapping[str, Any] | None = None,
+    progress: bool = False,
+) -> EvalResult:
     """Evaluate a pursuer player against an evader player (run folders or scripted names).
 
     The scenario defaults to the pursuers' (or evaders') training scenario, else ``paper``.

@@ -36,7 +36,7 @@ from pursuit.env.state import EnvState
 from pursuit.env.vector import VecEnv, check_actions
 from pursuit.errors import UsageError
 from pursuit.metrics import episode_metrics
-from pursuit.scripted import TeamPolicy, joint_action, make_scripted
+from pursuit.scripted import TeamPolicy, joint_action
 
 __all__ = [
     "Trajectory",

@@ -54,7 +54,9 @@ ALGO_SPECS: Mapping[str, AlgoSpec] = {
 class LearnerConfig:
     """Hyper-parameters of every learned team (Table 2 and SPEC §4)."""
 
-    hidden: tuple[int, ...] = spec((64, 64), Bound(1, 4096), "hidden layer widths, actor and critic")
+    hidden: tuple[int, ...] = spec(
+        (64, 64), Bound(1, 4096), "hidden layer widths, actor and critic"
+    )
     actor_lr: float = spec(0.01, Bound(0.0, 10.0, lo_open=True), "Adam learning rate, actor")
     critic_lr: float = spec(0.01, Bound(0.0, 10.0, lo_open=True), "Adam learning rate, critic")
     gamma: float = spec(0.95, UNIT_OPEN_CLOSED, "discount factor γ")
@@ -77,7 +79,9 @@ class LearnerConfig:
         sa = base.state_attack if self.state_attack is None else self.state_attack
         adv = base.adversarial if self.adversarial is None else self.adversarial
         if adv and base.view == "local":
-            raise ConfigError("learner.adversarial", f"needs a joint critic; {algo} has a local one")
+            raise ConfigError(
+                "learner.adversarial", f"needs a joint critic; {algo} has a local one"
+            )
         return AlgoSpec(base.view, sa, adv)
 
 
@@ -91,7 +95,9 @@ class TrainConfig:
     buffer_size: int = spec(100_000, Bound(1, 10**9), "replay capacity, joint transitions")
     batch_size: int = spec(1024, Bound(1, 10**7), "minibatch size")
     update_every: int = spec(100, Bound(1, 10**9), "env steps (over all envs) per update round")
-    warmup: int | None = spec(None, Bound(1, 10**10), "transitions before updates (None: batch × T)")
+    warmup: int | None = spec(
+        None, Bound(1, 10**10), "transitions before updates (None: batch × T)"
+    )
     checkpoint_every: int = spec(1000, Bound(1, 10**9), "episodes between checkpoints")
     keep_checkpoints: int = spec(2, Bound(1, 1000), "checkpoints kept on disk")
     log_every: int = spec(100, Bound(1, 10**9), "episodes between TensorBoard/progress updates")
@@ -101,7 +107,9 @@ class TrainConfig:
     def __post_init__(self) -> None:
         if self.batch_size > self.buffer_size:
             raise ConfigError(
-                "batch_size", f"{self.batch_size} exceeds buffer_size {self.buffer_size}; allowed [1, buffer_size]"
+                "batch_size",
+                f"{self.batch_size} exceeds buffer_size {self.buffer_size}; "
+                "allowed [1, buffer_size]",
             )
         if self.warmup is not None and self.warmup > self.buffer_size:
             raise ConfigError("warmup", f"{self.warmup} exceeds buffer_size {self.buffer_size}")
@@ -129,11 +137,15 @@ class RunConfig:
                 try:
                     self.learner.algo_spec(algo)
                 except ConfigError as exc:
-                    raise ConfigError(team, f"{algo!r} with {exc.path} = true: {exc.message}") from None
+                    raise ConfigError(
+                        team, f"{algo!r} with {exc.path} = true: {exc.message}"
+                    ) from None
         warm = self.warmup
         if warm > self.train.buffer_size:
             raise ConfigError(
-                "train.warmup", f"batch × T = {warm} exceeds buffer_size {self.train.buffer_size}; set train.warmup"
+                "train.warmup",
+                f"batch × T = {warm} exceeds buffer_size {self.train.buffer_size}; "
+                "set train.warmup",
             )
 
     @property

@@ -32,8 +32,14 @@ METRIC_FIELDS = ("episode", "env", *EPISODE_COLUMNS, "env_steps", "updates")
 
 #: Fields that may change on resume without changing what is computed.
 RESUMABLE_CHANGES = frozenset(
-    {"train.episodes", "train.device", "train.threads", "train.log_every",
-     "train.checkpoint_every", "train.keep_checkpoints"}  # fmt: skip
+    {
+        "train.episodes",
+        "train.device",
+        "train.threads",
+        "train.log_every",
+        "train.checkpoint_every",
+        "train.keep_checkpoints",
+    }
 )
 
 
@@ -43,7 +49,13 @@ def _toml_value(v: Any) -> str:
     if isinstance(v, str):
         return json.dumps(v)
     if isinstance(v, float):
-        return repr(v) if np.isfinite(v) else ("inf" if v > 0 else "-inf") if not np.isnan(v) else "nan"
+        return (
+            repr(v)
+            if np.isfinite(v)
+            else ("inf" if v > 0 else "-inf")
+            if not np.isnan(v)
+            else "nan"
+        )
     if isinstance(v, (list, tuple)):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
     return str(v)
@@ -90,7 +102,9 @@ def format_diff(diff: Mapping[str, tuple[Any, Any]]) -> str:
 
 
 def write_config(run_dir: Path, run: RunConfig) -> None:
-    text = "# Resolved configuration of this run (written by pursuit train).\n" + dump_toml(to_dict(run))
+    text = "# Resolved configuration of this run (written by pursuit train).\n" + dump_toml(
+        to_dict(run)
+    )
     tmp = run_dir / f".{CONFIG}.tmp"
     tmp.write_text(text)
     os.replace(tmp, run_dir / CONFIG)
@@ -119,8 +133,10 @@ def prepare_run_dir(run_dir: Path, run: RunConfig, resume: bool, overwrite: bool
         has_run = False
     if not has_run:
         if run_dir.is_dir() and any(run_dir.iterdir()) and not overwrite:
-            raise UsageError(f"--run-dir {run_dir}: folder is not empty and holds no pursuit run; "
-                             "choose another folder or pass --overwrite")  # fmt: skip
+            raise UsageError(
+                f"--run-dir {run_dir}: folder is not empty and holds no pursuit run; "
+                "choose another folder or pass --overwrite"
+            )
         run_dir.mkdir(parents=True, exist_ok=True)
         write_config(run_dir, run)
         return False
@@ -128,12 +144,15 @@ def prepare_run_dir(run_dir: Path, run: RunConfig, resume: bool, overwrite: bool
     diff = config_diff(old, run)
     if not resume:
         what = f"a different run ({format_diff(diff)})" if diff else "this run already"
-        raise UsageError(f"--run-dir {run_dir}: holds {what}; pass --resume to continue it "
-                         "or --overwrite to start again")  # fmt: skip
+        raise UsageError(
+            f"--run-dir {run_dir}: holds {what}; pass --resume to continue it "
+            "or --overwrite to start again"
+        )
     blocking = {k: v for k, v in diff.items() if k not in RESUMABLE_CHANGES}
     if blocking:
-        raise CheckpointError(f"{run_dir}: cannot resume with a different configuration: "
-                              f"{format_diff(blocking)}")  # fmt: skip
+        raise CheckpointError(
+            f"{run_dir}: cannot resume with a different configuration: {format_diff(blocking)}"
+        )
     if diff:
         write_config(run_dir, run)
     return True
@@ -149,26 +168,33 @@ class MetricsWriter:
                 csv.writer(fh).writerow(METRIC_FIELDS)
         else:
             self._truncate(keep_rows)
-        self.fh = open(path, "a", newline="")
+        self.fh = open(path, "a", newline="")  # noqa: SIM115 (closed by close())
         self.writer = csv.writer(self.fh)
 
     def _truncate(self, rows: int) -> None:
         with open(self.path, newline="") as fh:
             lines = fh.readlines()
         if len(lines) - 1 < rows:
-            raise CheckpointError(f"{self.path}: has {len(lines) - 1} rows, the checkpoint expects "
-                                  f"{rows}; the metrics file was cut")  # fmt: skip
+            raise CheckpointError(
+                f"{self.path}: has {len(lines) - 1} rows, the checkpoint expects "
+                f"{rows}; the metrics file was cut"
+            )
         with open(self.path, "w", newline="") as fh:
             fh.writelines(lines[: rows + 1])
 
-    def write(self, first_episode: int, rows: Mapping[str, np.ndarray], env_steps: int, updates: int) -> None:
+    def write(
+        self, first_episode: int, rows: Mapping[str, np.ndarray], env_steps: int, updates: int
+    ) -> None:
         n = len(rows["env"])
         for k in range(n):
-            vals = [first_episode + k, int(rows["env"][k])]
+            vals: list[object] = [first_episode + k, int(rows["env"][k])]
             for c in EPISODE_COLUMNS:
                 v = rows[c][k]
-                vals.append("" if isinstance(v, float | np.floating) and np.isnan(v) else
-                            (repr(float(v)) if isinstance(v, float | np.floating) else int(v)))  # fmt: skip
+                vals.append(
+                    ""
+                    if isinstance(v, float | np.floating) and np.isnan(v)
+                    else (repr(float(v)) if isinstance(v, float | np.floating) else int(v))
+                )
             vals += [env_steps, updates]
             self.writer.writerow(vals)
 

@@ -8,6 +8,7 @@ not its number of episodes or updates.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import sys
@@ -25,9 +26,9 @@ import torch
 from pursuit import checkpoint
 from pursuit.algos.learner import Learner, seed63
 from pursuit.buffer import ReplayBuffer
+from pursuit.config import ConfigError, to_dict
 from pursuit.env.state import EnvState
 from pursuit.env.vector import VecEnv
-from pursuit.config import ConfigError, to_dict
 from pursuit.errors import CheckpointError, Interrupted, NumericalError, UsageError
 from pursuit.metrics import episode_metrics
 from pursuit.runconfig import RunConfig
@@ -73,10 +74,8 @@ class StopFlag:
 
     def __enter__(self) -> StopFlag:
         for sig in (signal.SIGINT, signal.SIGTERM):
-            try:
+            with contextlib.suppress(ValueError):  # not the main thread: no signal handling
                 self._old[sig] = signal.signal(sig, self._handle)
-            except ValueError:  # not the main thread: no signal handling
-                pass
         return self
 
     def _handle(self, signum: int, frame: FrameType | None) -> None:
@@ -84,8 +83,11 @@ class StopFlag:
             print("\npursuit: second interrupt, exiting now", file=sys.stderr)
             os._exit(130)
         self.signum = signum
-        print(f"\npursuit: {signal.Signals(signum).name}: saving a checkpoint, then stopping "
-              "(interrupt again to exit at once)", file=sys.stderr)  # fmt: skip
+        print(
+            f"\npursuit: {signal.Signals(signum).name}: saving a checkpoint, then stopping "
+            "(interrupt again to exit at once)",
+            file=sys.stderr,
+        )
 
     def __exit__(self, *exc: object) -> None:
         for sig, old in self._old.items():
@@ -95,8 +97,14 @@ class StopFlag:
 class Trainer:
     """Holds every piece of a run; ``run()`` trains to the configured episode count."""
 
-    def __init__(self, run: RunConfig, run_dir: Path | str, resume: bool | str = False,
-                 overwrite: bool = False, progress: bool = True) -> None:  # fmt: skip
+    def __init__(
+        self,
+        run: RunConfig,
+        run_dir: Path | str,
+        resume: bool | str = False,
+        overwrite: bool = False,
+        progress: bool = True,
+    ) -> None:
         self.run, self.run_dir, self.progress = run, Path(run_dir), progress
         t = run.train
         if t.device.startswith("cuda") and not torch.cuda.is_available():
@@ -110,8 +118,10 @@ class Trainer:
         except ConfigError as exc:
             raise ConfigError(f"train.{exc.path}", exc.message) from None
         cfg = run.scenario
-        shapes = {"pursuer": (cfg.num_pursuers, cfg.pursuer_obs_dim),
-                  "evader": (cfg.num_evaders, cfg.evader_obs_dim)}  # fmt: skip
+        shapes = {
+            "pursuer": (cfg.num_pursuers, cfg.pursuer_obs_dim),
+            "evader": (cfg.num_evaders, cfg.evader_obs_dim),
+        }
         self.buffer = ReplayBuffer(t.buffer_size, shapes, cfg.num_agents, seed=buf_ss)
         self.learner = Learner(run, seed=seed63(learn_ss))
         first_obs = self.env.reset()
@@ -123,8 +133,10 @@ class Trainer:
         if resuming:
             path = checkpoint.latest(self.ckpt_root, auto=resume == "auto")
             if path is None:
-                warnings.warn(f"{self.ckpt_root}: no checkpoint yet; training {self.run_dir} from "
-                              "the start", stacklevel=2)  # fmt: skip
+                warnings.warn(
+                    f"{self.ckpt_root}: no checkpoint yet; training {self.run_dir} from the start",
+                    stacklevel=2,
+                )
                 self.obs = first_obs
                 keep_rows = 0
             else:
@@ -157,19 +169,32 @@ class Trainer:
         """
         c = self.c
         name = checkpoint.checkpoint_name(c.episodes, c.updates, c.vec_steps)
-        if self.last_ckpt is not None and self.last_ckpt.name == name and checkpoint._is_valid(self.last_ckpt):
+        if (
+            self.last_ckpt is not None
+            and self.last_ckpt.name == name
+            and checkpoint._is_valid(self.last_ckpt)
+        ):
             return self.last_ckpt
         _check_finite_state(self.learner, self.last_ckpt)
         try:
             self.metrics.flush()
         except OSError as exc:
-            raise CheckpointError(f"{self.metrics.path}: could not write the metrics "
-                                  f"({exc.strerror or exc}); the previous checkpoints are kept") from None  # fmt: skip
+            raise CheckpointError(
+                f"{self.metrics.path}: could not write the metrics "
+                f"({exc.strerror or exc}); the previous checkpoints are kept"
+            ) from None
         c.last_ckpt_episode = c.episodes
-        meta = {"episodes": c.episodes, "updates": c.updates, "env_steps": c.env_steps,
-                "metrics_rows": c.metrics_rows, "config": to_dict(self.run)}  # fmt: skip
+        meta = {
+            "episodes": c.episodes,
+            "updates": c.updates,
+            "env_steps": c.env_steps,
+            "metrics_rows": c.metrics_rows,
+            "config": to_dict(self.run),
+        }
         parts = {"state.pt": self.state(), "buffer.pt": self.buffer.state_dict()}
-        self.last_ckpt = checkpoint.save(self.ckpt_root, name, parts, meta, self.run.train.keep_checkpoints)
+        self.last_ckpt = checkpoint.save(
+            self.ckpt_root, name, parts, meta, self.run.train.keep_checkpoints
+        )
         return self.last_ckpt
 
     def _restore(self, path: Path) -> None:
@@ -177,10 +202,15 @@ class Trainer:
         saved = data["manifest"].get("meta", {}).get("config")
         if isinstance(saved, dict):  # the checkpoint says which run wrote it
             old, new = flatten(saved), flatten(to_dict(self.run))
-            diff = {k: (old.get(k), new.get(k)) for k in sorted(set(old) | set(new))
-                    if old.get(k) != new.get(k) and k not in RESUMABLE_CHANGES}  # fmt: skip
+            diff = {
+                k: (old.get(k), new.get(k))
+                for k in sorted(set(old) | set(new))
+                if old.get(k) != new.get(k) and k not in RESUMABLE_CHANGES
+            }
             if diff:
-                raise CheckpointError(f"{path}: written by a different configuration: {format_diff(diff)}")
+                raise CheckpointError(
+                    f"{path}: written by a different configuration: {format_diff(diff)}"
+                )
         st = data["state.pt"]
         try:
             self.c = Counters(**st["counters"])
@@ -188,8 +218,9 @@ class Trainer:
             self.buffer.load_state_dict(data["buffer.pt"])
         except (RuntimeError, ValueError, KeyError, TypeError) as exc:
             why = " ".join(ln.strip() for ln in str(exc).splitlines()[:2] if ln.strip())
-            raise CheckpointError(f"{path}: does not fit this run ({type(exc).__name__}: "
-                                  f"{why[:400]})") from None  # fmt: skip
+            raise CheckpointError(
+                f"{path}: does not fit this run ({type(exc).__name__}: {why[:400]})"
+            ) from None
         self.env.state = EnvState(**{k: np.asarray(v) for k, v in st["env"].items()})
         self.env._seed = int(st["env_seed"])
         self.obs = {k: np.asarray(v) for k, v in st["obs"].items()}
@@ -201,7 +232,10 @@ class Trainer:
         """One vectorised step of every env, stored; finished episodes logged."""
         a = self.learner.act(self.obs, explore=True)
         out = self.env.step(a)
-        if not (np.isfinite(out.reward).all() and all(np.isfinite(v).all() for v in out.next_obs.values())):
+        if not (
+            np.isfinite(out.reward).all()
+            and all(np.isfinite(v).all() for v in out.next_obs.values())
+        ):
             raise NumericalError(_where_nonfinite(out.reward, out.next_obs, self.env.agent_names))
         self.buffer.add(self.obs, a, out.reward, out.next_obs, out.terminated)
         self.obs = out.obs
@@ -227,7 +261,9 @@ class Trainer:
             try:
                 stats = self.learner.update(batch)
             except NumericalError as exc:
-                raise NumericalError(_diagnose(str(exc), batch, self.learner, self.last_ckpt)) from None
+                raise NumericalError(
+                    _diagnose(str(exc), batch, self.learner, self.last_ckpt)
+                ) from None
             self.last_stats = stats
             self.c.updates += 1
 
@@ -236,9 +272,19 @@ class Trainer:
 
         t = self.run.train
         start, cpu0 = time.perf_counter(), time.process_time()
-        bar = tqdm(total=t.episodes, initial=min(self.c.episodes, t.episodes), unit="ep",
-                   disable=not self.progress, dynamic_ncols=True, desc="train")  # fmt: skip
-        tb = _TensorBoard(self.run_dir / "tb", self.c.episodes) if self.progress is not None else None
+        bar = tqdm(
+            total=t.episodes,
+            initial=min(self.c.episodes, t.episodes),
+            unit="ep",
+            disable=not self.progress,
+            dynamic_ncols=True,
+            desc="train",
+        )
+        tb = (
+            _TensorBoard(self.run_dir / "tb", self.c.episodes)
+            if self.progress is not None
+            else None
+        )
         last_log = self.c.episodes
         steps0 = self.c.env_steps
         try:
@@ -253,34 +299,59 @@ class Trainer:
                             self.save()
                         if self.c.episodes - last_log >= t.log_every:
                             last_log = self.c.episodes
-                            rate = (self.c.env_steps - steps0) / max(time.perf_counter() - start, 1e-9)
+                            rate = (self.c.env_steps - steps0) / max(
+                                time.perf_counter() - start, 1e-9
+                            )
                             cap = float(np.mean(self.recent)) if self.recent else 0.0
-                            bar.set_postfix(steps_s=f"{rate:,.0f}", capture=f"{cap:.2f}", updates=self.c.updates)
+                            bar.set_postfix(
+                                steps_s=f"{rate:,.0f}", capture=f"{cap:.2f}", updates=self.c.updates
+                            )
                             if tb is not None:
-                                tb.log(self.c.episodes, cap, self.last_stats, self.run_dir / METRICS)
+                                tb.log(
+                                    self.c.episodes, cap, self.last_stats, self.run_dir / METRICS
+                                )
                     if stop.signum is not None:
                         path = self.save()
-                        raise Interrupted(f"stopped by {signal.Signals(stop.signum).name} at episode "
-                                          f"{self.c.episodes}; checkpoint {path} verified. "
-                                          "Continue with --resume")  # fmt: skip
+                        raise Interrupted(
+                            f"stopped by {signal.Signals(stop.signum).name} at episode "
+                            f"{self.c.episodes}; checkpoint {path} verified. "
+                            "Continue with --resume"
+                        )
             if self.last_ckpt is None or self.last_ckpt.name != checkpoint.checkpoint_name(
                 self.c.episodes, self.c.updates, self.c.vec_steps
             ):
                 self.save()
-            (self.run_dir / DONE).write_text(f"{self.c.episodes} episodes, {self.c.updates} updates\n")
+            (self.run_dir / DONE).write_text(
+                f"{self.c.episodes} episodes, {self.c.updates} updates\n"
+            )
         finally:
             bar.close()
             self.metrics.close()
             if tb is not None:
                 tb.close()
-            _record_timing(self.run_dir, time.perf_counter() - start, time.process_time() - cpu0,
-                           self.c.episodes)  # fmt: skip
-        return TrainResult(self.run_dir, self.c.episodes, self.c.updates, self.c.env_steps,
-                           time.perf_counter() - start, self.last_ckpt)  # fmt: skip
+            _record_timing(
+                self.run_dir,
+                time.perf_counter() - start,
+                time.process_time() - cpu0,
+                self.c.episodes,
+            )
+        return TrainResult(
+            self.run_dir,
+            self.c.episodes,
+            self.c.updates,
+            self.c.env_steps,
+            time.perf_counter() - start,
+            self.last_ckpt,
+        )
 
 
-def train(run: RunConfig, run_dir: Path | str, resume: bool | str = False, overwrite: bool = False,
-          progress: bool = True) -> TrainResult:  # fmt: skip
+def train(
+    run: RunConfig,
+    run_dir: Path | str,
+    resume: bool | str = False,
+    overwrite: bool = False,
+    progress: bool = True,
+) -> TrainResult:
     """Train ``run`` into ``run_dir`` (see :class:`Trainer`); returns counters and timing."""
     return Trainer(run, run_dir, resume=resume, overwrite=overwrite, progress=progress).run_loop()
 
@@ -296,8 +367,14 @@ def _record_timing(run_dir: Path, wall: float, cpu: float, episodes: int) -> Non
 
     path = run_dir / TIMING
     sessions = json.loads(path.read_text()) if path.is_file() else []
-    sessions.append({"wall_s": round(wall, 3), "cpu_s": round(cpu, 3), "episodes_end": episodes,
-                     "ended": time.time()})  # fmt: skip
+    sessions.append(
+        {
+            "wall_s": round(wall, 3),
+            "cpu_s": round(cpu, 3),
+            "episodes_end": episodes,
+            "ended": time.time(),
+        }
+    )
     tmp = path.with_suffix(".tmp")
     tmp.write_text(json.dumps(sessions, indent=1))
     os.replace(tmp, path)
@@ -319,7 +396,9 @@ class _TensorBoard:
         self.path, self.purge_step = path, purge_step
         self.writer: Any = None
 
-    def log(self, episode: int, capture_rate: float, stats: dict[str, torch.Tensor], metrics: Path) -> None:
+    def log(
+        self, episode: int, capture_rate: float, stats: dict[str, torch.Tensor], metrics: Path
+    ) -> None:
         if self.writer is None:
             from torch.utils.tensorboard import SummaryWriter
 
@@ -340,14 +419,21 @@ def _check_finite_state(learner: Learner, ckpt: Path | None) -> None:
     for t, team in learner.teams.items():
         for name, p in team.named_parameters():
             if not bool(torch.isfinite(p).all()):
-                raise NumericalError(f"non-finite {t} parameter {name!r} at checkpoint time: not "
-                                     f"saved{keep}")  # fmt: skip
+                raise NumericalError(
+                    f"non-finite {t} parameter {name!r} at checkpoint time: not saved{keep}"
+                )
         for which, opt in zip(("actor", "critic"), learner.optim[t]):
             for st in opt.state.values():
                 for k, v in st.items():
-                    if torch.is_tensor(v) and v.is_floating_point() and not bool(torch.isfinite(v).all()):
-                        raise NumericalError(f"non-finite {t} {which} optimiser state {k!r} at "
-                                             f"checkpoint time: not saved{keep}")  # fmt: skip
+                    if (
+                        torch.is_tensor(v)
+                        and v.is_floating_point()
+                        and not bool(torch.isfinite(v).all())
+                    ):
+                        raise NumericalError(
+                            f"non-finite {t} {which} optimiser state {k!r} at "
+                            f"checkpoint time: not saved{keep}"
+                        )
 
 
 def _where_nonfinite(reward: np.ndarray, obs: dict[str, np.ndarray], names: tuple[str, ...]) -> str:
@@ -359,7 +445,9 @@ def _where_nonfinite(reward: np.ndarray, obs: dict[str, np.ndarray], names: tupl
         bad = np.argwhere(~np.isfinite(o))
         if len(bad):
             e, i, d = bad[0]
-            return f"non-finite observation from the environment (env {e}, {team}_{i}, component {d})"
+            return (
+                f"non-finite observation from the environment (env {e}, {team}_{i}, component {d})"
+            )
     return "non-finite environment output"
 
 
@@ -375,5 +463,7 @@ def _diagnose(where: str, batch: dict[str, np.ndarray], learner: Learner, ckpt: 
         for name, p in params:
             if not torch.isfinite(p).all():
                 return f"non-finite {where}: {t} parameter {name!r} is not finite{keep}"
-    return (f"non-finite {where}: training diverged (learning rate too high? actor_lr="
-            f"{learner.run.learner.actor_lr}, critic_lr={learner.run.learner.critic_lr}){keep}")  # fmt: skip
+    return (
+        f"non-finite {where}: training diverged (learning rate too high? actor_lr="
+        f"{learner.run.learner.actor_lr}, critic_lr={learner.run.learner.critic_lr}){keep}"
+    )

@@ -35,11 +35,13 @@ def _setup(eps: float = 0.01, b: int = 64):
 def test_eps_matrix_options() -> None:
     e = perturbation_eps(IDX, TEAM_OF, 0.1, 0.2, "all")
     assert e.shape == (3, 4)
-    np.testing.assert_allclose(e.numpy(), [[0, .1, .1, .2], [.1, 0, .1, .2], [.1, .1, 0, .2]], atol=1e-7)
+    np.testing.assert_allclose(
+        e.numpy(), [[0, 0.1, 0.1, 0.2], [0.1, 0, 0.1, 0.2], [0.1, 0.1, 0, 0.2]], atol=1e-7
+    )
     e = perturbation_eps(IDX, TEAM_OF, 0.1, 0.2, "teammates")
     assert e[:, 3].abs().sum() == 0 and e[0, 1] > 0
     e = perturbation_eps(IDX, TEAM_OF, 0.1, 0.2, "opponents")
-    np.testing.assert_allclose(e.numpy(), [[0, 0, 0, .2]] * 3, atol=1e-7)
+    np.testing.assert_allclose(e.numpy(), [[0, 0, 0, 0.2]] * 3, atol=1e-7)
 
 
 def test_step_norm_at_most_eps_and_own_action_untouched() -> None:
@@ -77,25 +79,36 @@ def test_gradient_is_per_sample() -> None:
 
 
 def _learners(**learner_overrides):
-    base = {"pursuers": "a2maddpg", "evaders": "maddpg", "learner": learner_overrides,
-            "train": {"batch_size": 32, "buffer_size": 64, "warmup": 32}}  # fmt: skip
+    base = {
+        "pursuers": "a2maddpg",
+        "evaders": "maddpg",
+        "learner": learner_overrides,
+        "train": {"batch_size": 32, "buffer_size": 64, "warmup": 32},
+    }
     return Learner(load_run("smoke", overrides=base), seed=0)
 
 
 def _batch(b: int = 32, seed: int = 0) -> dict[str, np.ndarray]:
     r = np.random.default_rng(seed)
     f = np.float32
-    return {"obs_pursuer": r.normal(0, 3, (b, 3, 15)).astype(f), "next_obs_pursuer": r.normal(0, 3, (b, 3, 15)).astype(f),
-            "obs_evader": r.normal(0, 3, (b, 1, 15)).astype(f), "next_obs_evader": r.normal(0, 3, (b, 1, 15)).astype(f),
-            "act": r.uniform(-0.9, 0.9, (b, 4, 2)).astype(f), "rew": r.normal(size=(b, 4)).astype(f),
-            "term": r.random(b) < 0.2}  # fmt: skip
+    return {
+        "obs_pursuer": r.normal(0, 3, (b, 3, 15)).astype(f),
+        "next_obs_pursuer": r.normal(0, 3, (b, 3, 15)).astype(f),
+        "obs_evader": r.normal(0, 3, (b, 1, 15)).astype(f),
+        "next_obs_evader": r.normal(0, 3, (b, 1, 15)).astype(f),
+        "act": r.uniform(-0.9, 0.9, (b, 4, 2)).astype(f),
+        "rew": r.normal(size=(b, 4)).astype(f),
+        "term": r.random(b) < 0.2,
+    }
 
 
 def _actor_grads(learner: Learner, eps_on: bool) -> list[torch.Tensor]:
     bt = learner._batch_tensors(_batch())
     team = learner.teams["pursuer"]
     b = learner.team_batch("pursuer", bt)
-    loss = actor_loss(team.actor, team.critic, "joint", b, team.idx, team.eps if eps_on else None, 0.0)
+    loss = actor_loss(
+        team.actor, team.critic, "joint", b, team.idx, team.eps if eps_on else None, 0.0
+    )
     return list(torch.autograd.grad(loss.sum(), list(team.actor.parameters())))
 
 
@@ -120,9 +133,17 @@ def test_adversarial_perturbation_changes_the_critic_target() -> None:
 
 def test_eps_zero_is_exactly_maddpg() -> None:
     a2 = _learners(adv_eps_teammates=0.0, adv_eps_opponents=0.0, state_attack=False)
-    plain = Learner(load_run("smoke", overrides={"pursuers": "maddpg", "evaders": "maddpg",
-                                                 "train": {"batch_size": 32, "buffer_size": 64,
-                                                           "warmup": 32}}), seed=0)  # fmt: skip
+    plain = Learner(
+        load_run(
+            "smoke",
+            overrides={
+                "pursuers": "maddpg",
+                "evaders": "maddpg",
+                "train": {"batch_size": 32, "buffer_size": 64, "warmup": 32},
+            },
+        ),
+        seed=0,
+    )
     for k in range(3):
         a2.update(_batch(seed=k))
         plain.update(_batch(seed=k))
@@ -157,7 +178,11 @@ def test_state_attack_picks_lowest_q_candidate(seed: int) -> None:
                     a_k = actor(s.expand(n, 1, d))[k, 0]
                     A = clean[env].clone()
                     A[k] = a_k
-                    scores.append(float(critic(joint_input(x[env : env + 1], A.expand(n, 1, 4, 2)))[k, 0, 0]))
+                    scores.append(
+                        float(critic(joint_input(x[env : env + 1], A.expand(n, 1, 4, 2)))[k, 0, 0])
+                    )
                 best = int(np.argmin(scores))
                 torch.testing.assert_close(chosen[k, env], cands[best])
-                torch.testing.assert_close(chosen_act[k, env], actor(cands[best].expand(n, 1, d))[k, 0])
+                torch.testing.assert_close(
+                    chosen_act[k, env], actor(cands[best].expand(n, 1, d))[k, 0]
+                )

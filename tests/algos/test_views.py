@@ -19,8 +19,14 @@ from pursuit.runconfig import load_run
     ],
 )
 def test_critic_input_dims(n_p: int, n_e: int, algo: str, expected_p: int, expected_e: int) -> None:
-    run = load_run("smoke", overrides={"pursuers": algo, "evaders": algo,
-                                       "scenario": {"num_pursuers": n_p, "num_evaders": n_e}})  # fmt: skip
+    run = load_run(
+        "smoke",
+        overrides={
+            "pursuers": algo,
+            "evaders": algo,
+            "scenario": {"num_pursuers": n_p, "num_evaders": n_e},
+        },
+    )
     learner = Learner(run)
     d_p = learner.teams["pursuer"].critic.d_in
     d_e = learner.teams["evader"].critic.d_in

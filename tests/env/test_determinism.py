@@ -34,11 +34,16 @@ def rollout(num_envs: int, seed: int, steps: int = 20, envs=None, **overrides) -
         out = env.step(a)
         frames.append(
             (
-                out.obs["pursuer"][pick], out.obs["evader"][pick], out.next_obs["pursuer"][pick],
-                out.next_obs["evader"][pick], out.reward[pick], out.terminated[pick],
-                out.truncated[pick], *(x[pick] for x in env.state),
+                out.obs["pursuer"][pick],
+                out.obs["evader"][pick],
+                out.next_obs["pursuer"][pick],
+                out.next_obs["evader"][pick],
+                out.reward[pick],
+                out.terminated[pick],
+                out.truncated[pick],
+                *(x[pick] for x in env.state),
             )
-        )  # fmt: skip
+        )
     return frames
 
 

@@ -54,12 +54,23 @@ def _make_reproduction(out: Path) -> None:
             ev = _metrics(10, 0.0, 25.0 if s == 0 else None, 1)
             ev["success"] = [1] * (5 + k) + [0] * (5 - k)
             (out / "eval" / "exp4").mkdir(parents=True, exist_ok=True)
-            ev.drop(columns=["episode", "env"]).to_csv(out / "eval" / "exp4" / f"{run_name(p, e, s)}.csv", index=False)
+            ev.drop(columns=["episode", "env"]).to_csv(
+                out / "eval" / "exp4" / f"{run_name(p, e, s)}.csv", index=False
+            )
             (out / "eval" / "exp3").mkdir(parents=True, exist_ok=True)
             (out / "eval" / "exp3" / f"{run_name(p, e, s)}.json").write_text(
-                json.dumps({"metrics": {"first_capture_step": 30 - 10 * k + s}}))  # fmt: skip
-    (out / "reproduce.json").write_text(json.dumps(
-        {"experiments": ["exp1", "exp3", "exp4"], "scale": "smoke", "seeds": [0, 1], "version": "x"}))  # fmt: skip
+                json.dumps({"metrics": {"first_capture_step": 30 - 10 * k + s}})
+            )
+    (out / "reproduce.json").write_text(
+        json.dumps(
+            {
+                "experiments": ["exp1", "exp3", "exp4"],
+                "scale": "smoke",
+                "seeds": [0, 1],
+                "version": "x",
+            }
+        )
+    )
 
 
 def test_training_table_has_the_papers_rows_and_right_numbers(tmp_path: Path) -> None:
@@ -99,14 +110,24 @@ def test_ordering_sentence_says_when_we_differ(tmp_path: Path) -> None:
     assert "differs" in tables.ordering_sentence(df, "success_rate_pct", "x")
 
 
-def test_report_is_a_pure_function_of_the_folders(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_report_is_a_pure_function_of_the_folders(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     import pursuit.train
 
     _make_reproduction(tmp_path)
     monkeypatch.setattr(pursuit.train, "train", lambda *a, **k: pytest.fail("report trained"))
     report = build_report(tmp_path)
     text = report.read_text()
-    for name in ("table3.md", "table3.csv", "table6.md", "exp3.md", "fig9.png", "fig10.png", "fig13.png"):
+    for name in (
+        "table3.md",
+        "table3.csv",
+        "table6.md",
+        "exp3.md",
+        "fig9.png",
+        "fig10.png",
+        "fig13.png",
+    ):
         assert (tmp_path / name).is_file(), name
     assert "scale **smoke**" in text and "seeds: [0, 1]" in text and "pursuit" in text
     first = (tmp_path / "table3.csv").read_bytes()

@@ -52,8 +52,21 @@ def _check_finite(loss: torch.Tensor, name: str) -> None:
 class TeamLearner(nn.Module):
     """Actors, critics and their targets for the n agents of one team, batched over agents."""
 
-    def __init__(self, team: str, algo: str, spec: AlgoSpec, idx: np.ndarray, team_of: np.ndarray,
-                 obs_dim: int, obs_dim_all: int, run: RunConfig, gen: torch.Generator) -> None:  # fmt: skip
+    idx: torch.Tensor  # (n,) global agent indices (a registered buffer)
+    eps: torch.Tensor  # (n, N) adversarial step sizes (a registered buffer)
+
+    def __init__(
+        self,
+        team: str,
+        algo: str,
+        spec: AlgoSpec,
+        idx: np.ndarray,
+        team_of: np.ndarray,
+        obs_dim: int,
+        obs_dim_all: int,
+        run: RunConfig,
+        gen: torch.Generator,
+    ) -> None:
         super().__init__()
         lc = run.learner
         n, num = len(idx), len(team_of)
@@ -64,17 +77,26 @@ class TeamLearner(nn.Module):
         self.critic = BatchedMLP(n, d_c, lc.hidden, 1, generator=gen)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
-        eps = perturbation_eps(self.idx, torch.as_tensor(team_of), lc.adv_eps_teammates,
-                               lc.adv_eps_opponents, lc.adv_targets)  # fmt: skip
+        eps = perturbation_eps(
+            self.idx,
+            torch.as_tensor(team_of),
+            lc.adv_eps_teammates,
+            lc.adv_eps_opponents,
+            lc.adv_targets,
+        )
         self.register_buffer("eps", eps)
         self.adversarial = spec.adversarial
 
-    def make_optimizers(self, run: RunConfig) -> tuple[torch.optim.Optimizer, torch.optim.Optimizer]:
+    def make_optimizers(
+        self, run: RunConfig
+    ) -> tuple[torch.optim.Optimizer, torch.optim.Optimizer]:
         lc = run.learner
         # Adam is elementwise, so one optimizer over (N, …) tensors equals N separate ones.
         kw: dict[str, Any] = {"foreach": True}
-        return (torch.optim.Adam(self.actor.parameters(), lr=lc.actor_lr, **kw),
-                torch.optim.Adam(self.critic.parameters(), lr=lc.critic_lr, **kw))  # fmt: skip
+        return (
+            torch.optim.Adam(self.actor.parameters(), lr=lc.actor_lr, **kw),
+            torch.optim.Adam(self.critic.parameters(), lr=lc.critic_lr, **kw),
+        )
 
 
 class Learner:
@@ -92,8 +114,10 @@ class Learner:
         self.idx = {t: np.arange(first[t], first[t] + self.n[t]) for t in TEAMS}
         dims = {"pursuer": cfg.pursuer_obs_dim, "evader": cfg.evader_obs_dim}
         d_all = sum(dims[t] * self.n[t] for t in TEAMS)
-        self.scale = {t: torch.as_tensor(obs_scale(cfg, t, run.learner.scale_obs), device=self.device)
-                      for t in TEAMS}  # fmt: skip
+        self.scale = {
+            t: torch.as_tensor(obs_scale(cfg, t, run.learner.scale_obs), device=self.device)
+            for t in TEAMS
+        }
         # One generator per consumer, from independent SeedSequence children of ``seed``.
         init_ss, noise_ss, scripted_ss = np.random.SeedSequence(int(seed)).spawn(3)
         init_gen = torch.Generator().manual_seed(seed63(init_ss))
@@ -105,8 +129,17 @@ class Learner:
         for t in TEAMS:
             player = run.player(t)
             if player in ALGOS:
-                team = TeamLearner(t, player, run.learner.algo_spec(player), self.idx[t], team_of,
-                                   dims[t], d_all, run, init_gen).to(self.device)  # fmt: skip
+                team = TeamLearner(
+                    t,
+                    player,
+                    run.learner.algo_spec(player),
+                    self.idx[t],
+                    team_of,
+                    dims[t],
+                    d_all,
+                    run,
+                    init_gen,
+                ).to(self.device)
                 self.teams[t] = team
                 self.optim[t] = team.make_optimizers(run)
             else:
@@ -129,8 +162,9 @@ class Learner:
             if t in self.teams:
                 acts[t] = self.teams[t].actor(s[t].transpose(0, 1)).transpose(0, 1)
             else:
-                acts[t] = torch.as_tensor(self.scripted[t].act(obs[t]), dtype=torch.float32,
-                                          device=self.device)  # fmt: skip
+                acts[t] = torch.as_tensor(
+                    self.scripted[t].act(obs[t]), dtype=torch.float32, device=self.device
+                )
         if explore:
             clean = torch.cat([acts["pursuer"], acts["evader"]], dim=1)
             x = torch.cat([s["pursuer"].flatten(1), s["evader"].flatten(1)], dim=1)
@@ -143,8 +177,9 @@ class Learner:
                 acts[t] = (acts[t] + sigma * noise).clamp(-1.0, 1.0)
         return torch.cat([acts["pursuer"], acts["evader"]], dim=1).cpu().numpy()
 
-    def _attacked_actions(self, team: TeamLearner, s_team: torch.Tensor, x: torch.Tensor,
-                          clean: torch.Tensor) -> torch.Tensor:  # fmt: skip
+    def _attacked_actions(
+        self, team: TeamLearner, s_team: torch.Tensor, x: torch.Tensor, clean: torch.Tensor
+    ) -> torch.Tensor:
         """Algorithm 1 for a team: (E, n, 2) actions of the lowest-Q' observation candidates."""
         lc = self.run.learner
         n, e = s_team.shape[1], s_team.shape[0]
@@ -155,23 +190,34 @@ class Learner:
             inp = critic_input(team.spec.view, s_team.repeat(c, 1, 1), x.repeat(c, 1), A, team.idx)
             return team.critic_target(inp).reshape(n, c, e)
 
-        _, chosen = state_attack(team.actor, q_fn, s_team.transpose(0, 1), lc.attack_candidates,
-                                 lc.attack_std, self.noise_gen)  # fmt: skip
+        _, chosen = state_attack(
+            team.actor,
+            q_fn,
+            s_team.transpose(0, 1),
+            lc.attack_candidates,
+            lc.attack_std,
+            self.noise_gen,
+        )
         return chosen.transpose(0, 1)
 
     # ------------------------------------------------------------------ learning
     def _batch_tensors(self, batch: dict[str, np.ndarray]) -> dict[str, Any]:
         dev = self.device
         obs = {t: torch.as_tensor(batch[f"obs_{t}"], device=dev) * self.scale[t] for t in TEAMS}
-        nxt = {t: torch.as_tensor(batch[f"next_obs_{t}"], device=dev) * self.scale[t] for t in TEAMS}
+        nxt = {
+            t: torch.as_tensor(batch[f"next_obs_{t}"], device=dev) * self.scale[t] for t in TEAMS
+        }
         with torch.no_grad():
             next_act = []
             for t in TEAMS:
                 if t in self.teams:
                     a = self.teams[t].actor_target(nxt[t].transpose(0, 1)).transpose(0, 1)
                 else:
-                    a = torch.as_tensor(self.scripted[t].act(batch[f"next_obs_{t}"]),
-                                        dtype=torch.float32, device=dev)  # fmt: skip
+                    a = torch.as_tensor(
+                        self.scripted[t].act(batch[f"next_obs_{t}"]),
+                        dtype=torch.float32,
+                        device=dev,
+                    )
                 next_act.append(a)
         return {
             "obs": obs,
@@ -185,9 +231,16 @@ class Learner:
         }
 
     def team_batch(self, t: str, bt: dict[str, Any]) -> TeamBatch:
-        return TeamBatch(obs=bt["obs"][t], next_obs=bt["next_obs"][t], x=bt["x"], x_next=bt["x_next"],
-                         act=bt["act"], next_act=bt["next_act"], rew=bt["rew"][:, self.idx[t]].T,
-                         not_term=bt["not_term"])  # fmt: skip
+        return TeamBatch(
+            obs=bt["obs"][t],
+            next_obs=bt["next_obs"][t],
+            x=bt["x"],
+            x_next=bt["x_next"],
+            act=bt["act"],
+            next_act=bt["next_act"],
+            rew=bt["rew"][:, self.idx[t]].T,
+            not_term=bt["not_term"],
+        )
 
     def update(self, batch: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
         """One round: for every learned team, a critic step then an actor step per agent
@@ -206,7 +259,9 @@ class Learner:
             lc_k.sum().backward()
             clip_grad_norm_per_agent(list(team.critic.parameters()), lc.grad_clip)
             opt_c.step()
-            la_k = actor_loss(team.actor, team.critic, team.spec.view, b, team.idx, eps, lc.action_reg)
+            la_k = actor_loss(
+                team.actor, team.critic, team.spec.view, b, team.idx, eps, lc.action_reg
+            )
             _check_finite(la_k, f"{t}/actor_loss")
             params = list(team.actor.parameters())
             for p, g in zip(params, torch.autograd.grad(la_k.sum(), params)):
@@ -222,12 +277,17 @@ class Learner:
 
     # ------------------------------------------------------------------ state
     def state_dict(self) -> dict[str, Any]:
-        out: dict[str, Any] = {"noise_gen": self.noise_gen.get_state(),
-                               "scripted_rng": self.scripted_rng.bit_generator.state}  # fmt: skip
+        out: dict[str, Any] = {
+            "noise_gen": self.noise_gen.get_state(),
+            "scripted_rng": self.scripted_rng.bit_generator.state,
+        }
         for t, team in self.teams.items():
             opt_a, opt_c = self.optim[t]
-            out[t] = {"nets": team.state_dict(), "opt_actor": opt_a.state_dict(),
-                      "opt_critic": opt_c.state_dict()}  # fmt: skip
+            out[t] = {
+                "nets": team.state_dict(),
+                "opt_actor": opt_a.state_dict(),
+                "opt_critic": opt_c.state_dict(),
+            }
         return out
 
     def load_state_dict(self, state: dict[str, Any]) -> None:

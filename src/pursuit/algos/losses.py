@@ -33,9 +33,13 @@ class TeamBatch:
 
 
 def critic_target(
-    critic_t: BatchedMLP, view: View, b: TeamBatch, idx: torch.Tensor, gamma: float,
+    critic_t: BatchedMLP,
+    view: View,
+    b: TeamBatch,
+    idx: torch.Tensor,
+    gamma: float,
     eps: torch.Tensor | None,
-) -> torch.Tensor:  # fmt: skip
+) -> torch.Tensor:
     """(n, B) y_k = r_k + γ (1 − term) Q'_k(x', a*), Eq 15 / Eq 28.
 
     a* = the target actions, with the other agents' moved down Q'_k's gradient when
@@ -64,9 +68,14 @@ def critic_loss(
 
 
 def actor_loss(
-    actor: BatchedMLP, critic: BatchedMLP, view: View, b: TeamBatch, idx: torch.Tensor,
-    eps: torch.Tensor | None, action_reg: float,
-) -> torch.Tensor:  # fmt: skip
+    actor: BatchedMLP,
+    critic: BatchedMLP,
+    view: View,
+    b: TeamBatch,
+    idx: torch.Tensor,
+    eps: torch.Tensor | None,
+    action_reg: float,
+) -> torch.Tensor:
     """(n,) per-agent −Q_k(x, a) with a_k = μ_k(s_k) and the others' stored actions.
 
     With ``eps``, the others' actions are first moved down ∇_{a_j} Q_k at (x, a) — the

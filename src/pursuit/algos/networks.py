@@ -16,7 +16,9 @@ from torch import nn
 class BatchedLinear(nn.Module):
     """N independent affine maps: (N, B, in) → (N, B, out). Init as ``nn.Linear``."""
 
-    def __init__(self, n: int, d_in: int, d_out: int, generator: torch.Generator | None = None) -> None:
+    def __init__(
+        self, n: int, d_in: int, d_out: int, generator: torch.Generator | None = None
+    ) -> None:
         super().__init__()
         bound = 1.0 / math.sqrt(d_in)  # nn.Linear's kaiming_uniform(a=√5) = U(±1/√in)
         w = (torch.rand(n, d_in, d_out, generator=generator) * 2 - 1) * bound
@@ -61,8 +63,8 @@ class BatchedMLP(nn.Module):
 def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
     """Eq 13: θ' ← τ θ + (1 − τ) θ', in place on every parameter."""
     with torch.no_grad():
-        t_params = list(target.parameters())
-        s_params = list(source.parameters())
+        t_params: list[torch.Tensor] = list(target.parameters())
+        s_params: list[torch.Tensor] = list(source.parameters())
         torch._foreach_lerp_(t_params, s_params, tau)
 
 

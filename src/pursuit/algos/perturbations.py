@@ -50,7 +50,7 @@ def adversarial_actions(
 
 def state_attack(
     actor: Callable[[torch.Tensor], torch.Tensor],
-    q_fn: Callable[[torch.Tensor, torch.Tensor], torch.Tensor],
+    q_fn: Callable[[torch.Tensor, int], torch.Tensor],
     obs: torch.Tensor,
     num_candidates: int,
     sigma: float,

@@ -23,13 +23,13 @@ def _cache_dir() -> str:
     return str(Path(root) / h.hexdigest()[:16])
 
 
-_previous = numba.config.CACHE_DIR
-numba.config.CACHE_DIR = _cache_dir()  # read when each @njit(cache=True) is decorated
+_previous = numba.config.CACHE_DIR  # type: ignore[attr-defined]
+numba.config.CACHE_DIR = _cache_dir()  # type: ignore[attr-defined]  # read when each @njit(cache=True) is decorated
 try:
     from pursuit.env.core import SpawnError, StepOut, reset, step
     from pursuit.env.params import EnvParams, make_params
     from pursuit.env.state import EnvState
 finally:
-    numba.config.CACHE_DIR = _previous
+    numba.config.CACHE_DIR = _previous  # type: ignore[attr-defined]
 
 __all__ = ["EnvParams", "EnvState", "SpawnError", "StepOut", "make_params", "reset", "step"]

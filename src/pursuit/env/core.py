@@ -64,13 +64,22 @@ def _noise_obs(rng: np.ndarray, o: np.ndarray, sigma: float, n_reads: int, sense
 
 
 @njit(cache=True)
-def _observe(p: EnvParams, pos, vel, head, obst, rng, out_p, out_e) -> None:  # noqa: ANN001
+def _observe(p: EnvParams, pos, vel, head, obst, rng, out_p, out_e) -> None:
     n = pos.shape[0]
     n_r = p.ray_angles.shape[0]
     reads = np.empty((n, n_r))
     for i in range(n):
-        readings_agent(pos[i, 0], pos[i, 1], head[i], obst, p.ray_angles, p.sense[i],
-                       p.see_walls, p.half, reads[i])  # fmt: skip
+        readings_agent(
+            pos[i, 0],
+            pos[i, 1],
+            head[i],
+            obst,
+            p.ray_angles,
+            p.sense[i],
+            p.see_walls,
+            p.half,
+            reads[i],
+        )
     observe_env(pos, vel, reads, p.n_p, out_p, out_e)
     if p.obs_noise > 0.0:
         for i in range(n):
@@ -87,12 +96,33 @@ def _reset_env(p: EnvParams, s: EnvState, e: int) -> bool:
         s.obst[e] = p.fixed_obst
         s.obst_vel[e] = 0.0
     else:
-        ok = spawn_obstacles_env(rng, p.n_o, p.half, p.r_min, p.r_max, p.obst_speed,
-                                 p.spawn_tries, s.obst[e], s.obst_vel[e])  # fmt: skip
+        ok = spawn_obstacles_env(
+            rng,
+            p.n_o,
+            p.half,
+            p.r_min,
+            p.r_max,
+            p.obst_speed,
+            p.spawn_tries,
+            s.obst[e],
+            s.obst_vel[e],
+        )
     if ok:
-        ok = spawn_agents_env(rng, p.n_p, p.half, s.obst[e], p.spawn_margin, p.attack,
-                              p.spawn_tries, p.fixed_pos, p.fixed_pos_mask, p.fixed_head,
-                              p.fixed_head_mask, s.pos[e], s.heading[e])  # fmt: skip
+        ok = spawn_agents_env(
+            rng,
+            p.n_p,
+            p.half,
+            s.obst[e],
+            p.spawn_margin,
+            p.attack,
+            p.spawn_tries,
+            p.fixed_pos,
+            p.fixed_pos_mask,
+            p.fixed_head,
+            p.fixed_head_mask,
+            s.pos[e],
+            s.heading[e],
+        )
     s.vel[e] = 0.0
     s.t[e] = 0
     s.ep_return[e] = 0.0
@@ -103,7 +133,7 @@ def _reset_env(p: EnvParams, s: EnvState, e: int) -> bool:
 
 
 @njit(cache=True)
-def _step_env(p: EnvParams, s: EnvState, e: int, act, o, ev) -> None:  # noqa: ANN001
+def _step_env(p: EnvParams, s: EnvState, e: int, act, o, ev) -> None:
     """Advance env e one step in place; fill its row of the outputs ``o`` and ``ev``."""
     obs_p, obs_e, nobs_p, nobs_e, rew, term, trunc, fin = o
     in_range, caught_by, collided, unsafe, nearest, failed = ev
@@ -114,16 +144,38 @@ def _step_env(p: EnvParams, s: EnvState, e: int, act, o, ev) -> None:  # noqa: A
         if p.act_noise > 0.0:
             fx = min(max(fx + p.act_noise * normal(rng), -1.0), 1.0)
             fy = min(max(fy + p.act_noise * normal(rng), -1.0), 1.0)
-        out = integrate_agent(s.pos[e, i, 0], s.pos[e, i, 1], s.vel[e, i, 0], s.vel[e, i, 1],
-                              s.heading[e, i], fx, fy, p.amax[i], p.vmax[i], p.dt, p.half)  # fmt: skip
+        out = integrate_agent(
+            s.pos[e, i, 0],
+            s.pos[e, i, 1],
+            s.vel[e, i, 0],
+            s.vel[e, i, 1],
+            s.heading[e, i],
+            fx,
+            fy,
+            p.amax[i],
+            p.vmax[i],
+            p.dt,
+            p.half,
+        )
         s.pos[e, i, 0], s.pos[e, i, 1], s.vel[e, i, 0], s.vel[e, i, 1], s.heading[e, i] = out
     if p.obst_speed > 0.0 and not p.has_fixed_obst:
         move_obstacles_env(s.obst[e], s.obst_vel[e], p.dt, p.half)
-    events_env(s.pos[e], s.obst[e], p.n_p, p.attack, p.dis_safe, nearest[e], in_range[e],
-               caught_by[e], collided[e], unsafe[e])  # fmt: skip
+    events_env(
+        s.pos[e],
+        s.obst[e],
+        p.n_p,
+        p.attack,
+        p.dis_safe,
+        nearest[e],
+        in_range[e],
+        caught_by[e],
+        collided[e],
+        unsafe[e],
+    )
     r = np.empty(n)
-    rewards_env(nearest[e], in_range[e], caught_by[e], collided[e], unsafe[e],
-                p.beta1, p.beta2, p.beta3, r)  # fmt: skip
+    rewards_env(
+        nearest[e], in_range[e], caught_by[e], collided[e], unsafe[e], p.beta1, p.beta2, p.beta3, r
+    )
     s.t[e] += 1
     captures = 0
     for i in range(n):
@@ -152,16 +204,17 @@ def _step_env(p: EnvParams, s: EnvState, e: int, act, o, ev) -> None:  # noqa: A
 
 # --------------------------------------------------------------------------- batched
 @njit(cache=True, nogil=True)
-def _reset_loop(p, s, mask, obs_p, obs_e, failed):  # noqa: ANN001, ANN202
+def _reset_loop(p, s, mask, obs_p, obs_e, failed):
     for e in range(mask.shape[0]):
         if mask[e]:
             failed[e] = not _reset_env(p, s, e)
-        _observe(p, s.pos[e], s.vel[e], s.heading[e], s.obst[e], s.rng[e : e + 1],
-                 obs_p[e], obs_e[e])  # fmt: skip
+        _observe(
+            p, s.pos[e], s.vel[e], s.heading[e], s.obst[e], s.rng[e : e + 1], obs_p[e], obs_e[e]
+        )
 
 
 @njit(cache=True, nogil=True)
-def _step_loop(p, s, act, o, ev):  # noqa: ANN001, ANN202
+def _step_loop(p, s, act, o, ev):
     for e in range(act.shape[0]):
         _step_env(p, s, e, act, o, ev)
 
@@ -250,17 +303,32 @@ def step(p: EnvParams, s: EnvState, actions: np.ndarray) -> tuple[EnvState, Step
     nobs_p, nobs_e = np.empty_like(obs_p), np.empty_like(obs_e)
     rew = np.empty((e_n, n), np.float32)
     term, trunc = np.zeros(e_n, np.bool_), np.zeros(e_n, np.bool_)
-    fin = (np.zeros((e_n, n)), np.zeros(e_n, np.int64), np.zeros(e_n, np.int64),
-           np.zeros((e_n, n), np.int64), np.zeros(e_n, np.int64))  # fmt: skip
-    ev = (np.zeros((e_n, p.n_p), np.bool_), np.zeros((e_n, p.n_e), np.int64),
-          np.zeros((e_n, n), np.bool_), np.zeros((e_n, n), np.bool_), np.empty((e_n, n)),
-          np.zeros(e_n, np.bool_))  # fmt: skip
+    fin = (
+        np.zeros((e_n, n)),
+        np.zeros(e_n, np.int64),
+        np.zeros(e_n, np.int64),
+        np.zeros((e_n, n), np.int64),
+        np.zeros(e_n, np.int64),
+    )
+    ev = (
+        np.zeros((e_n, p.n_p), np.bool_),
+        np.zeros((e_n, p.n_e), np.int64),
+        np.zeros((e_n, n), np.bool_),
+        np.zeros((e_n, n), np.bool_),
+        np.empty((e_n, n)),
+        np.zeros(e_n, np.bool_),
+    )
     act = np.ascontiguousarray(actions, dtype=np.float64)
     _run(_step_loop, p, s2, act, (obs_p, obs_e, nobs_p, nobs_e, rew, term, trunc, fin), ev)
     _raise_spawn(p, ev[5])
     ret, cap_ev, first, coll, length = fin
-    episode = {"return": ret, "capture_events": cap_ev, "first_capture_step": first,
-               "collision_steps": coll, "length": length}  # fmt: skip
+    episode = {
+        "return": ret,
+        "capture_events": cap_ev,
+        "first_capture_step": first,
+        "collision_steps": coll,
+        "length": length,
+    }
     out = StepOut(
         obs=_obs_dict(obs_p, obs_e),
         next_obs=_obs_dict(nobs_p, nobs_e),

@@ -77,9 +77,18 @@ def integrate(
     for e in prange(e_n):
         for i in range(n_n):
             out = integrate_agent(
-                pos[e, i, 0], pos[e, i, 1], vel[e, i, 0], vel[e, i, 1], heading[e, i],
-                force[e, i, 0], force[e, i, 1], amax[i], vmax[i], dt, half,
-            )  # fmt: skip
+                pos[e, i, 0],
+                pos[e, i, 1],
+                vel[e, i, 0],
+                vel[e, i, 1],
+                heading[e, i],
+                force[e, i, 0],
+                force[e, i, 1],
+                amax[i],
+                vmax[i],
+                dt,
+                half,
+            )
             pos2[e, i, 0], pos2[e, i, 1], vel2[e, i, 0], vel2[e, i, 1], head2[e, i] = out
     return pos2, vel2, head2
 

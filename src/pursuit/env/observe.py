@@ -8,7 +8,12 @@ from numba import njit
 
 @njit(cache=True)
 def observe_env(
-    pos: np.ndarray, vel: np.ndarray, reads: np.ndarray, n_p: int, out_p: np.ndarray, out_e: np.ndarray
+    pos: np.ndarray,
+    vel: np.ndarray,
+    reads: np.ndarray,
+    n_p: int,
+    out_p: np.ndarray,
+    out_e: np.ndarray,
 ) -> None:
     """Fill one env's observations.
 

@@ -58,7 +58,10 @@ def make_params(cfg: ScenarioConfig) -> EnvParams:
     """Flatten a validated scenario into kernel parameters."""
     n_p, n_e = cfg.num_pursuers, cfg.num_evaders
     team = np.array([0] * n_p + [1] * n_e)
-    per_team = lambda a, b: np.where(team == 0, a, b).astype(np.float64)  # noqa: E731
+
+    def per_team(a: float, b: float) -> np.ndarray:
+        return np.where(team == 0, a, b).astype(np.float64)
+
     n = n_p + n_e
     fixed_pos = np.zeros((n, 2))
     pos_mask = np.zeros(n, dtype=np.bool_)

@@ -96,7 +96,14 @@ def readings(
     for e in prange(e_n):
         for i in range(n_n):
             readings_agent(
-                pos[e, i, 0], pos[e, i, 1], heading[e, i], obst[e], rays, sense[i],
-                see_walls, half, out[e, i],
-            )  # fmt: skip
+                pos[e, i, 0],
+                pos[e, i, 1],
+                heading[e, i],
+                obst[e],
+                rays,
+                sense[i],
+                see_walls,
+                half,
+                out[e, i],
+            )
     return out

@@ -49,17 +49,26 @@ def spawn_obstacles_env(
 
 
 @njit(cache=True)
-def _free(x: float, y: float, i: int, n_p: int, pos: np.ndarray, placed: np.ndarray,
-          obst: np.ndarray, margin: float, attack: float) -> bool:  # fmt: skip
+def _free(
+    x: float,
+    y: float,
+    i: int,
+    n_p: int,
+    pos: np.ndarray,
+    placed: np.ndarray,
+    obst: np.ndarray,
+    margin: float,
+    attack: float,
+) -> bool:
     """Whether agent i may start at (x, y): outside obstacles by ``margin`` and farther than
     the attack range from every already placed agent of the other team."""
     for k in range(obst.shape[0]):
         if math.hypot(x - obst[k, 0], y - obst[k, 1]) < obst[k, 2] + margin:
             return False
     for m in range(pos.shape[0]):
-        if placed[m] and (m < n_p) != (i < n_p):
-            if math.hypot(x - pos[m, 0], y - pos[m, 1]) <= attack:
-                return False
+        other_team = placed[m] and (m < n_p) != (i < n_p)
+        if other_team and math.hypot(x - pos[m, 0], y - pos[m, 1]) <= attack:
+            return False
     return True
 
 

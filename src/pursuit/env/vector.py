@@ -21,12 +21,13 @@ class ActionError(ValueError):
 
 
 def check_actions(actions: Any, num_envs: int, names: tuple[str, ...]) -> np.ndarray:
-    """Return ``actions`` as a float64 (E, N, 2) array, or raise ActionError saying what is wrong."""
+    """``actions`` as a float64 (E, N, 2) array, or an ActionError saying what is wrong."""
     a = np.asarray(actions, dtype=np.float64)
     want = (num_envs, len(names), 2)
     if a.shape != want:
         raise ActionError(
-            f"actions: shape {a.shape}, expected {want} (envs, agents {', '.join(names)}, force x/y)"
+            f"actions: shape {a.shape}, expected {want} "
+            f"(envs, agents {', '.join(names)}, force x/y)"
         )
     bad = ~np.isfinite(a).all(axis=-1) | (np.abs(a) > 1.0 + 1e-6).any(axis=-1)
     if bad.any():
@@ -85,8 +86,10 @@ class VecEnv:
 
     def __repr__(self) -> str:
         c = self.config
-        return (f"VecEnv(num_envs={self.num_envs}, pursuers={c.num_pursuers}, "
-                f"evaders={c.num_evaders}, obstacles={c.n_obstacles})")  # fmt: skip
+        return (
+            f"VecEnv(num_envs={self.num_envs}, pursuers={c.num_pursuers}, "
+            f"evaders={c.num_evaders}, obstacles={c.n_obstacles})"
+        )
 
 
 def estimate_bytes(config: ScenarioConfig, num_envs: int) -> int:
@@ -96,11 +99,20 @@ def estimate_bytes(config: ScenarioConfig, num_envs: int) -> int:
     e, n, k = num_envs, config.num_agents, config.n_obstacles
     p, v = config.num_pursuers, config.num_evaders
     obs = p * config.pursuer_obs_dim + v * config.evader_obs_dim
-    per_env = (2 * obs * 4  # obs and next_obs (float32)
-               + n * 4 + 2  # reward (float32), terminated, truncated
-               + p + v * 8 + 2 * n + n * 8 + 1  # in_range, caught_by, collided, unsafe, nearest, failed
-               + n * 8 + 3 * 8 + n * 8  # episode accumulators
-               + 2 * n * 2 * 8)  # actions as float64, and their clipped copy  # fmt: skip
+    per_env = (
+        2 * obs * 4  # obs and next_obs (float32)
+        + n * 4
+        + 2  # reward (float32), terminated, truncated
+        + p
+        + v * 8
+        + 2 * n
+        + n * 8
+        + 1  # in_range, caught_by, collided, unsafe, nearest, failed
+        + n * 8
+        + 3 * 8
+        + n * 8  # episode accumulators
+        + 2 * n * 2 * 8
+    )  # actions as float64, and their clipped copy
     return 2 * state_bytes(e, n, k) + e * per_env
 
 
@@ -133,11 +145,16 @@ def observation_space(config: ScenarioConfig, team: str) -> gymnasium.spaces.Box
     lo += [-big] * n_rel + [0.0] * config.sensor_rays
     hi = [v, v, h if not wide else np.inf, h if not wide else np.inf]
     hi += [big] * n_rel + [cfg.detect_range] * config.sensor_rays
-    return gymnasium.spaces.Box(np.array(lo, np.float32), np.array(hi, np.float32), dtype=np.float32)
+    return gymnasium.spaces.Box(
+        np.array(lo, np.float32), np.array(hi, np.float32), dtype=np.float32
+    )
 
 
 def make_vec_env(
-    scenario: str | ScenarioConfig | dict = "paper", num_envs: int = 1, seed: int | None = 0, **overrides: Any
+    scenario: str | ScenarioConfig | dict = "paper",
+    num_envs: int = 1,
+    seed: int | None = 0,
+    **overrides: Any,
 ) -> VecEnv:
     """A batch of ``num_envs`` games of a preset, TOML file, mapping or config, with overrides.
 

@@ -6,7 +6,6 @@ import warnings
 from pathlib import Path
 
 import numpy as np
-
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
@@ -18,7 +17,9 @@ from pursuit.experiments.tables import read_metrics
 COLORS = {"imddpg": "tab:green", "maddpg": "tab:orange", "a2maddpg": "tab:blue"}
 
 
-def _curves(out: Path, exp: str, seeds: list[int], column: str, smooth: int) -> dict[str, np.ndarray]:
+def _curves(
+    out: Path, exp: str, seeds: list[int], column: str, smooth: int
+) -> dict[str, np.ndarray]:
     """{algo: (n_seeds, n_episodes)} smoothed per-episode ``column`` (NaN-aware mean)."""
     res = {}
     for p, e in exp_pairs(exp):
@@ -47,7 +48,9 @@ def _band(ax: Axes, curves: dict[str, np.ndarray], ylabel: str) -> None:
         with warnings.catch_warnings():  # all-NaN columns (no capture yet) stay NaN
             warnings.simplefilter("ignore", RuntimeWarning)
             mean = np.nanmean(ys, axis=0) if ys.shape[0] else ys[0]
-            ax.plot(x, mean, color=COLORS[algo], lw=1.2, label=f"{paper.LABELS[algo]} (n={ys.shape[0]})")
+            ax.plot(
+                x, mean, color=COLORS[algo], lw=1.2, label=f"{paper.LABELS[algo]} (n={ys.shape[0]})"
+            )
             if ys.shape[0] > 1:
                 half = 1.96 * np.nanstd(ys, axis=0, ddof=1) / np.sqrt(ys.shape[0])
                 ax.fill_between(x, mean - half, mean + half, color=COLORS[algo], alpha=0.2, lw=0)
@@ -67,14 +70,19 @@ def returns_figure(out: Path, exp: str, seeds: list[int], smooth: int) -> Figure
     """Fig 9 (exp1) / Fig 11 (exp2): average episode return of (a) all agents, (b) pursuers,
     (c) evaders, smoothed over ``smooth`` episodes."""
     fig, axes = _figure(3)
-    for ax, col, title in zip(axes, ("return_all", "return_pursuers", "return_evaders"),
-                              ("(a) all agents", "(b) pursuers", "(c) evaders")):  # fmt: skip
+    for ax, col, title in zip(
+        axes,
+        ("return_all", "return_pursuers", "return_evaders"),
+        ("(a) all agents", "(b) pursuers", "(c) evaders"),
+    ):
         _band(ax, _curves(out, exp, seeds, col, smooth), "average return")
         ax.set_title(title)
     axes[0].legend(fontsize=8)
     num = 9 if exp == "exp1" else 11
     who = "pursuers" if exp == "exp1" else "evaders"
-    fig.suptitle(f"Fig {num} — {exp}: {who} trained by each algorithm (moving average, {smooth} episodes)")
+    fig.suptitle(
+        f"Fig {num} — {exp}: {who} trained by each algorithm (moving average, {smooth} episodes)"
+    )
     return fig
 
 
@@ -106,13 +114,16 @@ def trajectories_figure(out: Path, seed: int) -> Figure:
         traj = Trajectory.load(path)
         first = traj.metrics.get("first_capture_step")
         steps = f"first capture at step {first}" if first is not None else "no capture in 50 steps"
-        plot_trajectories(traj, ax=ax, title=f"{paper.LABELS[p]}: {steps}\n"
-                          f"(paper: {paper.EXP3_STEPS[p]} steps)")  # fmt: skip
+        plot_trajectories(
+            traj, ax=ax, title=f"{paper.LABELS[p]}: {steps}\n(paper: {paper.EXP3_STEPS[p]} steps)"
+        )
         ax.title.set_fontsize(9)
         legend = ax.get_legend()
         if legend is not None and p != "a2maddpg":  # one legend for the three panels
             legend.remove()
-    fig.suptitle(f"Fig 13 — Experiment 3 from Table 5's start (training seed {seed}; MADDPG evader)")
+    fig.suptitle(
+        f"Fig 13 — Experiment 3 from Table 5's start (training seed {seed}; MADDPG evader)"
+    )
     return fig
 
 
@@ -121,5 +132,3 @@ def save(fig: Figure, out: Path, name: str) -> list[Path]:
     for p in paths:
         fig.savefig(p)
     return paths
-
-

@@ -25,16 +25,49 @@ class ScaleSpec:
 
 SCALE_SPECS: dict[str, ScaleSpec] = {
     # About a minute for `all` on 2 cores: it shows the pipeline, not learning.
-    "smoke": ScaleSpec({"episodes": 150, "num_envs": 25, "batch_size": 64, "buffer_size": 5000,
-                        "warmup": 500, "checkpoint_every": 75, "log_every": 25}, 100, 0.2, 25),
+    "smoke": ScaleSpec(
+        {
+            "episodes": 150,
+            "num_envs": 25,
+            "batch_size": 64,
+            "buffer_size": 5000,
+            "warmup": 500,
+            "checkpoint_every": 75,
+            "log_every": 25,
+        },
+        100,
+        0.2,
+        25,
+    ),
     # Well under an hour for `all` with 3 seeds on 2 cores; Table 2 hyper-parameters.
-    "quick": ScaleSpec({"episodes": 10_000, "num_envs": 50, "batch_size": 1024, "buffer_size": 100_000,
-                        "checkpoint_every": 1000, "log_every": 100}, 1000, 0.2, 500),
+    "quick": ScaleSpec(
+        {
+            "episodes": 10_000,
+            "num_envs": 50,
+            "batch_size": 1024,
+            "buffer_size": 100_000,
+            "checkpoint_every": 1000,
+            "log_every": 100,
+        },
+        1000,
+        0.2,
+        500,
+    ),
     # The paper: 50,000 episodes; the tables average the last 10,000 (SPEC §5).
-    "paper": ScaleSpec({"episodes": 50_000, "num_envs": 50, "batch_size": 1024,
-                        "buffer_size": 100_000, "checkpoint_every": 1000, "log_every": 500},
-                       1000, 0.2, 1000),
-}  # fmt: skip
+    "paper": ScaleSpec(
+        {
+            "episodes": 50_000,
+            "num_envs": 50,
+            "batch_size": 1024,
+            "buffer_size": 100_000,
+            "checkpoint_every": 1000,
+            "log_every": 500,
+        },
+        1000,
+        0.2,
+        1000,
+    ),
+}
 
 
 def run_name(pursuers: str, evaders: str, seed: int) -> str:
@@ -50,7 +83,9 @@ def exp_pairs(exp: str) -> list[tuple[str, str]]:
     raise ValueError(exp)
 
 
-def training_specs(exps: list[str], scale: str, seeds: list[int], device: str = "cpu") -> list[RunSpec]:
+def training_specs(
+    exps: list[str], scale: str, seeds: list[int], device: str = "cpu"
+) -> list[RunSpec]:
     """Every run the requested experiments need, each once (MADDPG vs MADDPG is shared)."""
     pairs: list[tuple[str, str]] = []
     for exp in exps:

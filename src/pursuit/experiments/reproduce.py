@@ -20,9 +20,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-from pursuit.experiments.grid import SCALE_SPECS, SCALES, exp_pairs, run_name, training_specs
-from pursuit.experiments.sweep import run_sweep
 from pursuit.errors import UsageError
+from pursuit.experiments.grid import SCALE_SPECS, SCALES, exp_pairs, run_name, training_specs
+from pursuit.experiments.sweep import Backend, run_sweep
 from pursuit.runs import DONE
 
 EXPERIMENTS = ("exp1", "exp2", "exp3", "exp4", "exp5")
@@ -44,10 +44,14 @@ def expand(exps: list[str]) -> list[str]:
 
 def _stale(target: Path, run_dir: Path) -> bool:
     done = run_dir / DONE
-    return not target.is_file() or (done.is_file() and done.stat().st_mtime > target.stat().st_mtime)
+    return not target.is_file() or (
+        done.is_file() and done.stat().st_mtime > target.stat().st_mtime
+    )
 
 
-def evaluate_runs(out: Path, exps: list[str], seeds: list[int], scale: str, log: Any = print) -> None:
+def evaluate_runs(
+    out: Path, exps: list[str], seeds: list[int], scale: str, log: Any = print
+) -> None:
     """Experiments 3–5 on the finished runs (pure evaluation: nothing trains here)."""
     import json as _json
 
@@ -71,20 +75,36 @@ def evaluate_runs(out: Path, exps: list[str], seeds: list[int], scale: str, log:
                     continue
                 policy = load_policy(run_dir)
                 if exp == "exp3":
-                    traj = rollout("exp3", policy.team("pursuer"), policy.team("evader"), seed=EVAL_SEED)
+                    traj = rollout(
+                        "exp3", policy.team("pursuer"), policy.team("evader"), seed=EVAL_SEED
+                    )
                     traj.save(target)
-                    target.with_suffix(".json").write_text(_json.dumps(
-                        {"run": name, "metrics": traj.metrics}, indent=2))  # fmt: skip
+                    target.with_suffix(".json").write_text(
+                        _json.dumps({"run": name, "metrics": traj.metrics}, indent=2)
+                    )
                 else:
-                    rows = play(policy.team("pursuer"), policy.team("evader"), policy.scenario,
-                                episodes, EVAL_SEED)  # fmt: skip
+                    rows = play(
+                        policy.team("pursuer"),
+                        policy.team("evader"),
+                        policy.scenario,
+                        episodes,
+                        EVAL_SEED,
+                    )
                     pd.DataFrame(rows).to_csv(target, index=False)
                 log(f"  {exp}: evaluated {name}")
 
 
-def reproduce(exps: list[str], scale: str = "smoke", seeds: int = 1, out: str | Path = "reproduction",
-              backend: str = "local", address: str | None = None, workers: int | None = None,
-              device: str = "cpu", log: Any = print) -> dict[str, Any]:  # fmt: skip
+def reproduce(
+    exps: list[str],
+    scale: str = "smoke",
+    seeds: int = 1,
+    out: str | Path = "reproduction",
+    backend: Backend = "local",
+    address: str | None = None,
+    workers: int | None = None,
+    device: str = "cpu",
+    log: Any = print,
+) -> dict[str, Any]:
     """Run the requested experiments at ``scale`` with ``seeds`` training seeds into ``out``.
 
     Returns {"report": path, "failed": [run names]}.
@@ -105,25 +125,32 @@ def reproduce(exps: list[str], scale: str = "smoke", seeds: int = 1, out: str | 
     if meta_path.is_file():  # a later call may add experiments or seeds, never change the scale
         old = json.loads(meta_path.read_text())
         if old.get("scale") != scale:
-            raise UsageError(f"--out {out}: holds a reproduction at scale {old.get('scale')!r}, "
-                             f"not {scale!r}; use another folder")  # fmt: skip
+            raise UsageError(
+                f"--out {out}: holds a reproduction at scale {old.get('scale')!r}, "
+                f"not {scale!r}; use another folder"
+            )
         meta["experiments"] = list(dict.fromkeys(old["experiments"] + exps))
         meta["seeds"] = sorted(set(old["seeds"]) | set(seed_list))
     meta_path.write_text(json.dumps(meta, indent=2))
     train_exps = sorted({TRAINS_FOR[x] for x in exps})
     specs = training_specs(train_exps, scale, seed_list, device)
-    log(f"reproduce {', '.join(exps)} at scale {scale!r}, seeds {seed_list}: {len(specs)} training "
-        f"runs ({backend} backend) into {out / 'runs'}")  # fmt: skip
+    log(
+        f"reproduce {', '.join(exps)} at scale {scale!r}, seeds {seed_list}: {len(specs)} training "
+        f"runs ({backend} backend) into {out / 'runs'}"
+    )
     start = time.perf_counter()
     done = {"n": 0}
 
     def tick(res: dict[str, Any]) -> None:
         done["n"] += 1
-        log(f"  [{done['n']}/{len(specs)}] {res['name']}: {res['status']}"
-            + (f" — {res['error']}" if res.get("error") else ""))  # fmt: skip
+        log(
+            f"  [{done['n']}/{len(specs)}] {res['name']}: {res['status']}"
+            + (f" — {res['error']}" if res.get("error") else "")
+        )
 
-    result = run_sweep(specs, out / "runs", backend=backend, workers=workers, address=address,
-                       progress=tick)  # type: ignore[arg-type]
+    result = run_sweep(
+        specs, out / "runs", backend=backend, workers=workers, address=address, progress=tick
+    )
     log(f"training finished in {time.perf_counter() - start:.0f} s; evaluating")
     evaluate_runs(out, exps, seed_list, scale, log)
     report = build_report(out)

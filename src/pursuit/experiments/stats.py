@@ -8,8 +8,9 @@ from collections.abc import Sequence
 import numpy as np
 
 
-def bootstrap_ci(values: Sequence[float], n_boot: int = 10_000, level: float = 0.95,
-                 seed: int = 0) -> tuple[float, float, float]:  # fmt: skip
+def bootstrap_ci(
+    values: Sequence[float], n_boot: int = 10_000, level: float = 0.95, seed: int = 0
+) -> tuple[float, float, float]:
     """(mean, lo, hi): the mean over seeds and a percentile bootstrap interval of it.
 
     NaN values (e.g. a seed without any capture) are dropped. With one seed the interval
@@ -28,7 +29,7 @@ def bootstrap_ci(values: Sequence[float], n_boot: int = 10_000, level: float = 0
 
 
 def fmt_ci(mean: float, lo: float, hi: float, digits: int = 2) -> str:
-    """"12.34 [11.00, 13.50]", or "12.34" without an interval, or "—" for no data."""
+    """ "12.34 [11.00, 13.50]", or "12.34" without an interval, or "—" for no data."""
     if math.isnan(mean):
         return "—"
     if math.isnan(lo):

@@ -114,13 +114,17 @@ def run_sweep(
         result.status[out["name"]] = out["status"]
         if "error" in out:
             result.errors[out["name"]] = out["error"]
-    (runs_dir / "sweep.json").write_text(json.dumps({"status": result.status, "errors": result.errors},
-                                                    indent=2, sort_keys=True))  # fmt: skip
+    (runs_dir / "sweep.json").write_text(
+        json.dumps({"status": result.status, "errors": result.errors}, indent=2, sort_keys=True)
+    )
     return result
 
 
-def _run_local(jobs: list[tuple[str, dict, str]], workers: int,
-               progress: Callable[[dict[str, Any]], None] | None) -> list[dict[str, Any]]:  # fmt: skip
+def _run_local(
+    jobs: list[tuple[str, dict, str]],
+    workers: int,
+    progress: Callable[[dict[str, Any]], None] | None,
+) -> list[dict[str, Any]]:
     if workers == 1 or len(jobs) <= 1:
         outs = []
         for job in jobs:
@@ -130,7 +134,9 @@ def _run_local(jobs: list[tuple[str, dict, str]], workers: int,
         return outs
     outs = []
     # "spawn": a fresh interpreter per worker (no forked torch/numba thread pools).
-    with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=get_context("spawn")) as pool:
+    with ProcessPoolExecutor(
+        max_workers=min(workers, len(jobs)), mp_context=get_context("spawn")
+    ) as pool:
         futures = [pool.submit(run_one, *job) for job in jobs]
         for f in as_completed(futures):
             outs.append(f.result())
@@ -140,16 +146,23 @@ def _run_local(jobs: list[tuple[str, dict, str]], workers: int,
     return sorted(outs, key=lambda o: order[o["name"]])
 
 
-def _run_ray(jobs: list[tuple[str, dict, str]], address: str | None, retries: int,
-             progress: Callable[[dict[str, Any]], None] | None) -> list[dict[str, Any]]:  # fmt: skip
+def _run_ray(
+    jobs: list[tuple[str, dict, str]],
+    address: str | None,
+    retries: int,
+    progress: Callable[[dict[str, Any]], None] | None,
+) -> list[dict[str, Any]]:
     try:
         import ray
     except ImportError:
-        raise UsageError("--backend ray: Ray is not installed; pip install 'pursuit[ray]'") from None
+        raise UsageError(
+            "--backend ray: Ray is not installed; pip install 'pursuit[ray]'"
+        ) from None
     started_here = not ray.is_initialized()
     if started_here:
-        ray.init(address=address, include_dashboard=False, log_to_driver=False,
-                 ignore_reinit_error=True)  # fmt: skip
+        ray.init(
+            address=address, include_dashboard=False, log_to_driver=False, ignore_reinit_error=True
+        )
     try:
         task = ray.remote(num_cpus=1, max_retries=retries)(run_one)
         refs = {task.remote(*job): job[0] for job in jobs}

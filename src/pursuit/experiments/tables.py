@@ -8,10 +8,9 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 
 from pursuit.experiments import paper
@@ -55,26 +54,43 @@ def _runs_of(out: Path, exp: str, seeds: list[int]) -> dict[str, list[Path]]:
     res: dict[str, list[Path]] = {}
     for p, e in exp_pairs(exp):
         algo = p if exp == "exp1" else e
-        res[algo] = [out / "runs" / run_name(p, e, s) for s in seeds
-                     if (out / "runs" / run_name(p, e, s) / "metrics.csv").is_file()]  # fmt: skip
+        res[algo] = [
+            out / "runs" / run_name(p, e, s)
+            for s in seeds
+            if (out / "runs" / run_name(p, e, s) / "metrics.csv").is_file()
+        ]
     return res
 
 
-def _long(rows: list[tuple[str, str, list[float], float | None]]) -> pd.DataFrame:
+def _long(rows: Sequence[tuple[str, str, list[float], float | None]]) -> pd.DataFrame:
     recs = []
     for row, algo, values, ref in rows:
         m, lo, hi = bootstrap_ci(values)
         n = sum(1 for v in values if not math.isnan(v))
-        recs.append({"row": row, "algo": algo, "mean": m, "lo": lo, "hi": hi, "n_seeds": n,
-                     "paper": ref, "per_seed": json.dumps([None if math.isnan(v) else v for v in values])})  # fmt: skip
+        recs.append(
+            {
+                "row": row,
+                "algo": algo,
+                "mean": m,
+                "lo": lo,
+                "hi": hi,
+                "n_seeds": n,
+                "paper": ref,
+                "per_seed": json.dumps([None if math.isnan(v) else v for v in values]),
+            }
+        )
     return pd.DataFrame.from_records(recs)
 
 
-def training_table(out: Path, exp: str, seeds: list[int], window: float, smooth: int) -> pd.DataFrame:
+def training_table(
+    out: Path, exp: str, seeds: list[int], window: float, smooth: int
+) -> pd.DataFrame:
     """Table 3 (exp1) or Table 4 (exp2)."""
     ref = paper.TABLE3 if exp == "exp1" else paper.TABLE4
-    per_algo = {a: [training_stats(read_metrics(r), window, smooth) for r in runs]  # type: ignore[arg-type]
-                for a, runs in _runs_of(out, exp, seeds).items()}  # fmt: skip
+    per_algo = {
+        a: [training_stats(read_metrics(r), window, smooth) for r in runs]
+        for a, runs in _runs_of(out, exp, seeds).items()
+    }
     rows = []
     for key, _label in paper.TRAINING_ROWS:
         for a in ALGOS:
@@ -97,7 +113,12 @@ def eval_table(out: Path, exp: str, seeds: list[int]) -> pd.DataFrame:
             if path.is_file():
                 ev = pd.read_csv(path)
                 rate = 100.0 * float(ev["success"].mean())
-                vals.append((rate if exp == "exp4" else 100.0 - rate, float(ev["first_capture_step"].mean())))
+                vals.append(
+                    (
+                        rate if exp == "exp4" else 100.0 - rate,
+                        float(ev["first_capture_step"].mean()),
+                    )
+                )
         per[algo] = vals
     for a in ALGOS:
         rows.append((rate_key, a, [v[0] for v in per[a]], ref[rate_key][a]))
@@ -128,37 +149,61 @@ ROW_LABELS: Mapping[str, str] = {
     "first_capture_step": "Steps to the first capture (Table 5 start)",
 }
 EVAL_FRAMEWORK = {
-    "exp4": [("Critic framework of pursuers", {"imddpg": "Distributed", "maddpg": "Centralized",
-                                               "a2maddpg": "Centralized based on AL"}),
-             ("Critic framework of evader", dict.fromkeys(ALGOS, "Centralized"))],
-    "exp5": [("Critic framework of pursuers", dict.fromkeys(ALGOS, "Centralized")),
-             ("Critic framework of evader", {"imddpg": "Distributed", "maddpg": "Centralized",
-                                             "a2maddpg": "Centralized based on AL"})],
-}  # fmt: skip
+    "exp4": [
+        (
+            "Critic framework of pursuers",
+            {
+                "imddpg": "Distributed",
+                "maddpg": "Centralized",
+                "a2maddpg": "Centralized based on AL",
+            },
+        ),
+        ("Critic framework of evader", dict.fromkeys(ALGOS, "Centralized")),
+    ],
+    "exp5": [
+        ("Critic framework of pursuers", dict.fromkeys(ALGOS, "Centralized")),
+        (
+            "Critic framework of evader",
+            {
+                "imddpg": "Distributed",
+                "maddpg": "Centralized",
+                "a2maddpg": "Centralized based on AL",
+            },
+        ),
+    ],
+}
 
 
-def to_markdown(df: pd.DataFrame, extra_rows: list[tuple[str, dict[str, str]]] | None = None,
-                digits: int = 2) -> str:  # fmt: skip
+def to_markdown(
+    df: pd.DataFrame, extra_rows: list[tuple[str, dict[str, str]]] | None = None, digits: int = 2
+) -> str:
     """Rows of the paper, a column pair (ours, paper) per algorithm."""
-    head = "| Comparison standard | " + " | ".join(
-        f"{paper.LABELS[a]} (ours) | {paper.LABELS[a]} (paper)" for a in ALGOS) + " |"  # fmt: skip
+    head = (
+        "| Comparison standard | "
+        + " | ".join(f"{paper.LABELS[a]} (ours) | {paper.LABELS[a]} (paper)" for a in ALGOS)
+        + " |"
+    )
     sep = "|---" * (1 + 2 * len(ALGOS)) + "|"
     lines = [head, sep]
     for label, cells in extra_rows or []:
         lines.append(f"| {label} | " + " | ".join(f"{cells[a]} | {cells[a]}" for a in ALGOS) + " |")
     for row in dict.fromkeys(df["row"]):
         sub = df[df["row"] == row].set_index("algo")
-        cells = []
+        out_cells: list[str] = []
         for a in ALGOS:
             r = sub.loc[a]
             ours = fmt_ci(r["mean"], r["lo"], r["hi"], digits) + f" (n={int(r['n_seeds'])})"
             ref = r["paper"]
-            cells.append(f"{ours} | {ref:g}" if ref is not None and not pd.isna(ref) else f"{ours} | —")
-        lines.append(f"| {ROW_LABELS.get(row, row)} | " + " | ".join(cells) + " |")
+            out_cells.append(
+                f"{ours} | {ref:g}" if ref is not None and not pd.isna(ref) else f"{ours} | —"
+            )
+        lines.append(f"| {ROW_LABELS.get(row, row)} | " + " | ".join(out_cells) + " |")
     return "\n".join(lines) + "\n"
 
 
-def ordering(df: pd.DataFrame, row: str, higher_is_better: bool = True) -> tuple[list[str], list[str]]:
+def ordering(
+    df: pd.DataFrame, row: str, higher_is_better: bool = True
+) -> tuple[list[str], list[str]]:
     """(our ranking, the paper's ranking) of the algorithms on one row, best first."""
     sub = df[df["row"] == row].set_index("algo")
     ours = [a for a in ALGOS if not math.isnan(sub.loc[a, "mean"])]
@@ -174,12 +219,12 @@ def ordering_sentence(df: pd.DataFrame, row: str, what: str, higher_is_better: b
         return f"- {what}: not every algorithm has results yet (ours: {lab(ours) or 'none'})."
     if ours == ref:
         return f"- {what}: our ordering agrees with the paper's (best first: {lab(ref)})."
-    return (f"- {what}: **our ordering differs from the paper's** — best first, ours {lab(ours)}; "
-            f"the paper's {lab(ref)}.")  # fmt: skip
+    return (
+        f"- {what}: **our ordering differs from the paper's** — best first, ours {lab(ours)}; "
+        f"the paper's {lab(ref)}."
+    )
 
 
 def write_table(df: pd.DataFrame, md: str, out: Path, name: str, title: str) -> None:
     df.to_csv(out / f"{name}.csv", index=False)
     (out / f"{name}.md").write_text(f"# {title}\n\n{md}")
-
-
