@@ -21,7 +21,11 @@ install: $(STAMP)  ## create .venv with the package and its test dependencies
 test: $(STAMP)  ## the default test suite (fast; slow tests excluded)
 	$(BIN)/python -m pytest -m "not slow" $(PYTEST_ARGS)
 
-test-slow: $(STAMP)  ## only the slow tests (learning, memory, fault injection); CI runs them too
+$(VENV)/.ray-installed: $(STAMP)
+	$(BIN)/python -m pip install -q -e '.[ray]'
+	touch $@
+
+test-slow: $(VENV)/.ray-installed  ## the slow tests (fault injection, memory, sweeps incl. Ray); CI runs them
 	$(BIN)/python -m pytest -m slow $(PYTEST_ARGS); rc=$$?; [ $$rc -eq 5 ] && exit 0; exit $$rc
 
 test-all: $(STAMP)
