@@ -22,7 +22,7 @@ from pursuit.env.observe import observe_env
 from pursuit.env.params import EnvParams
 from pursuit.env.rewards import events_env, rewards_env
 from pursuit.env.rng import normal
-from pursuit.env.sensors import readings_agent
+from pursuit.env.sensors import readings_dirs
 from pursuit.env.spawn import spawn_agents_env, spawn_obstacles_env
 from pursuit.env.state import EnvState, copy_state
 
@@ -64,17 +64,18 @@ def _noise_obs(rng: np.ndarray, o: np.ndarray, sigma: float, n_reads: int, sense
 
 
 @njit(cache=True)
-def _observe(p: EnvParams, pos, vel, head, obst, rng, out_p, out_e) -> None:
+def _observe(p: EnvParams, pos, vel, head, obst, rng, out_p, out_e, reads) -> None:
+    """One env's observations into out_p/out_e; ``reads`` (N, R) is scratch space."""
     n = pos.shape[0]
     n_r = p.ray_angles.shape[0]
-    reads = np.empty((n, n_r))
     for i in range(n):
-        readings_agent(
+        readings_dirs(
             pos[i, 0],
             pos[i, 1],
             head[i],
             obst,
-            p.ray_angles,
+            p.ray_cos,
+            p.ray_sin,
             p.sense[i],
             p.see_walls,
             p.half,
@@ -132,9 +133,12 @@ def _reset_env(p: EnvParams, s: EnvState, e: int) -> bool:
     return ok
 
 
-@njit(cache=True)
-def _step_env(p: EnvParams, s: EnvState, e: int, act, o, ev) -> None:
-    """Advance env e one step in place; fill its row of the outputs ``o`` and ``ev``."""
+@njit(cache=True, inline="always")  # inlined: no per-env copy of the argument tuples
+def _step_env(p: EnvParams, s: EnvState, e: int, act, o, ev, r, reads) -> None:
+    """Advance env e one step in place; fill its row of the outputs ``o`` and ``ev``.
+
+    ``r`` (N,) and ``reads`` (N, R) are scratch space, reused across envs.
+    """
     obs_p, obs_e, nobs_p, nobs_e, rew, term, trunc, fin = o
     in_range, caught_by, collided, unsafe, nearest, failed = ev
     rng = s.rng[e : e + 1]
@@ -172,7 +176,6 @@ def _step_env(p: EnvParams, s: EnvState, e: int, act, o, ev) -> None:
         collided[e],
         unsafe[e],
     )
-    r = np.empty(n)
     rewards_env(
         nearest[e], in_range[e], caught_by[e], collided[e], unsafe[e], p.beta1, p.beta2, p.beta3, r
     )
@@ -189,14 +192,14 @@ def _step_env(p: EnvParams, s: EnvState, e: int, act, o, ev) -> None:
         s.ep_first_capture[e] = s.t[e]
     term[e] = (p.term_capture and captures > 0) or (p.term_collision and collided[e].any())
     trunc[e] = (not term[e]) and s.t[e] >= p.max_steps
-    _observe(p, s.pos[e], s.vel[e], s.heading[e], s.obst[e], rng, nobs_p[e], nobs_e[e])
+    _observe(p, s.pos[e], s.vel[e], s.heading[e], s.obst[e], rng, nobs_p[e], nobs_e[e], reads)
     if term[e] or trunc[e]:
         ret, cap_ev, first, coll, length = fin
         ret[e] = s.ep_return[e]
         cap_ev[e], first[e], length[e] = s.ep_capture_events[e], s.ep_first_capture[e], s.t[e]
         coll[e] = s.ep_collision_steps[e]
         failed[e] = not _reset_env(p, s, e)
-        _observe(p, s.pos[e], s.vel[e], s.heading[e], s.obst[e], rng, obs_p[e], obs_e[e])
+        _observe(p, s.pos[e], s.vel[e], s.heading[e], s.obst[e], rng, obs_p[e], obs_e[e], reads)
     else:
         obs_p[e] = nobs_p[e]
         obs_e[e] = nobs_e[e]
@@ -205,18 +208,20 @@ def _step_env(p: EnvParams, s: EnvState, e: int, act, o, ev) -> None:
 # --------------------------------------------------------------------------- batched
 @njit(cache=True, nogil=True)
 def _reset_loop(p, s, mask, obs_p, obs_e, failed):
+    reads = np.empty((s.pos.shape[1], p.ray_angles.shape[0]))
     for e in range(mask.shape[0]):
         if mask[e]:
             failed[e] = not _reset_env(p, s, e)
-        _observe(
-            p, s.pos[e], s.vel[e], s.heading[e], s.obst[e], s.rng[e : e + 1], obs_p[e], obs_e[e]
-        )
+        rng = s.rng[e : e + 1]
+        _observe(p, s.pos[e], s.vel[e], s.heading[e], s.obst[e], rng, obs_p[e], obs_e[e], reads)
 
 
 @njit(cache=True, nogil=True)
 def _step_loop(p, s, act, o, ev):
+    n = s.pos.shape[1]
+    r, reads = np.empty(n), np.empty((n, p.ray_angles.shape[0]))
     for e in range(act.shape[0]):
-        _step_env(p, s, e, act, o, ev)
+        _step_env(p, s, e, act, o, ev, r, reads)
 
 
 _POOL: ThreadPoolExecutor | None = None

@@ -33,6 +33,8 @@ class EnvParams(NamedTuple):
     fixed_head: np.ndarray  # (N,) rad
     fixed_head_mask: np.ndarray  # (N,) bool
     ray_angles: np.ndarray  # (R,) rad, relative to the heading
+    ray_cos: np.ndarray  # (R,) cos of ray_angles
+    ray_sin: np.ndarray  # (R,) sin of ray_angles
     see_walls: bool
     dis_safe: float  # km
     spawn_margin: float  # km
@@ -74,6 +76,7 @@ def make_params(cfg: ScenarioConfig) -> EnvParams:
     for name, deg in (cfg.initial_headings or {}).items():
         i = names.index(name)
         fixed_head[i], head_mask[i] = math.radians(deg) % (2 * math.pi), True
+    rays = ray_angles(cfg.sensor_rays, cfg.sensor_fov_deg)
     obst = np.asarray(cfg.obstacles if cfg.obstacles is not None else [], dtype=np.float64)
     return EnvParams(
         n_p=n_p,
@@ -95,7 +98,9 @@ def make_params(cfg: ScenarioConfig) -> EnvParams:
         fixed_pos_mask=pos_mask,
         fixed_head=fixed_head,
         fixed_head_mask=head_mask,
-        ray_angles=ray_angles(cfg.sensor_rays, cfg.sensor_fov_deg),
+        ray_angles=rays,
+        ray_cos=np.cos(rays),
+        ray_sin=np.sin(rays),
         see_walls=cfg.sensors_see_walls,
         dis_safe=cfg.dis_safe,
         spawn_margin=cfg.spawn_margin,

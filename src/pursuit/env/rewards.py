@@ -37,7 +37,8 @@ def events_env(
     unsafe[:] = False
     for i in range(n_p):
         for j in range(n_p, n):
-            d = math.hypot(pos[i, 0] - pos[j, 0], pos[i, 1] - pos[j, 1])
+            dx, dy = pos[i, 0] - pos[j, 0], pos[i, 1] - pos[j, 1]
+            d = math.sqrt(dx * dx + dy * dy)  # not hypot: 3x slower, same result here
             nearest[i] = min(nearest[i], d)
             nearest[j] = min(nearest[j], d)
             if d <= attack:
@@ -46,11 +47,13 @@ def events_env(
     for i in range(n):
         collided[i] = False
         for k in range(obst.shape[0]):
-            if math.hypot(pos[i, 0] - obst[k, 0], pos[i, 1] - obst[k, 1]) < obst[k, 2]:
+            dx, dy = pos[i, 0] - obst[k, 0], pos[i, 1] - obst[k, 1]
+            if math.sqrt(dx * dx + dy * dy) < obst[k, 2]:
                 collided[i] = True
         lo, hi = (0, n_p) if i < n_p else (n_p, n)
         for m in range(lo, hi):
-            if m != i and math.hypot(pos[i, 0] - pos[m, 0], pos[i, 1] - pos[m, 1]) < dis_safe:
+            dx, dy = pos[i, 0] - pos[m, 0], pos[i, 1] - pos[m, 1]
+            if m != i and math.sqrt(dx * dx + dy * dy) < dis_safe:
                 unsafe[i] = True
 
 

@@ -60,17 +60,35 @@ def readings_agent(
 ) -> None:
     """Fill out (R,) km: per ray, distance to the first obstacle boundary, L if none within L.
 
-    Every ray reads 0 while the agent is inside an obstacle.
+    ``rays`` (R,) rad relative to the heading. Every ray reads 0 while the agent is inside
+    an obstacle.
     """
+    readings_dirs(px, py, heading, obst, np.cos(rays), np.sin(rays), sense, see_walls, half, out)
+
+
+@njit(cache=True)
+def readings_dirs(
+    px: float,
+    py: float,
+    heading: float,
+    obst: np.ndarray,
+    ray_cos: np.ndarray,
+    ray_sin: np.ndarray,
+    sense: float,
+    see_walls: bool,
+    half: float,
+    out: np.ndarray,
+) -> None:
+    """:func:`readings_agent` with the rays' cos/sin precomputed (the hot path)."""
     for k in range(obst.shape[0]):
         dx, dy = px - obst[k, 0], py - obst[k, 1]
         if dx * dx + dy * dy < obst[k, 2] * obst[k, 2]:
             out[:] = 0.0
             return
     ch, sh = math.cos(heading), math.sin(heading)
-    for j in range(rays.shape[0]):
-        ca, sa = math.cos(rays[j]), math.sin(rays[j])  # constant per ray: hoisted by LLVM
-        ux, uy = ch * ca - sh * sa, sh * ca + ch * sa  # direction of heading + rays[j]
+    for j in range(ray_cos.shape[0]):
+        ca, sa = ray_cos[j], ray_sin[j]
+        ux, uy = ch * ca - sh * sa, sh * ca + ch * sa  # direction of heading + ray j
         d = ray_wall(px, py, ux, uy, half) if see_walls else math.inf
         for k in range(obst.shape[0]):
             d = min(d, ray_circle(px, py, ux, uy, obst[k, 0], obst[k, 1], obst[k, 2]))
