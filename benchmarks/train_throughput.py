@@ -109,6 +109,23 @@ PAIRS = {
 }
 
 
+def _bm_settings() -> dict[str, Any]:
+    """BenchMARL's experiment settings shared by the round and the end-to-end measurements."""
+    return {
+        "num_envs": NUM_ENVS,
+        "frames_per_batch": FRAMES_PER_BATCH,
+        "optimizer_steps": OPT_STEPS,
+        "batch_size": BATCH,
+        "buffer_size": BUFFER,
+        "hidden": HIDDEN,
+        "lr": LR,
+        "gamma": GAMMA,
+        "tau": TAU,
+        "grad_clip": CLIP,
+        "episode_steps": EPISODE_STEPS,
+    }
+
+
 @dataclass
 class Mode:
     round_reps: int  # at most this many repetitions of the update-round measurement ...
@@ -121,7 +138,7 @@ class Mode:
 
 
 MODES = {
-    "quick": Mode(15, 20.0, 2, 5, 1, 1, 2),
+    "quick": Mode(11, 15.0, 2, 5, 1, 1, 2),
     "default": Mode(61, 120.0, 2, 11, 2, 2, 5),
 }
 
@@ -397,18 +414,8 @@ class BenchmarlRounds:
         self.bm, self.shipped = bm, shipped
         self.exp, self.desc = bm.build_experiment(
             critic,
-            num_envs=NUM_ENVS,
-            frames_per_batch=FRAMES_PER_BATCH,
-            optimizer_steps=OPT_STEPS,
             max_iters=1000,
-            batch_size=BATCH,
-            buffer_size=BUFFER,
-            hidden=HIDDEN,
-            lr=LR,
-            gamma=GAMMA,
-            tau=TAU,
-            grad_clip=CLIP,
-            episode_steps=EPISODE_STEPS,
+            **_bm_settings(),
             save_folder=folder,
         )
         bm.fill_buffers(self.exp, 4)  # 6400 real VMAS transitions per group buffer
@@ -807,18 +814,8 @@ def main(argv: list[str] | None = None) -> int:
             try:
                 exp, bm_e2e_desc = bm.build_experiment(
                     "all",
-                    num_envs=NUM_ENVS,
-                    frames_per_batch=FRAMES_PER_BATCH,
-                    optimizer_steps=OPT_STEPS,
                     max_iters=total_iters,
-                    batch_size=BATCH,
-                    buffer_size=BUFFER,
-                    hidden=HIDDEN,
-                    lr=LR,
-                    gamma=GAMMA,
-                    tau=TAU,
-                    grad_clip=CLIP,
-                    episode_steps=EPISODE_STEPS,
+                    **_bm_settings(),
                     with_timer=True,
                     save_folder=str(tmp),
                 )
