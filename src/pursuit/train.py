@@ -110,9 +110,6 @@ class Trainer:
         if t.device.startswith("cuda") and not torch.cuda.is_available():
             raise UsageError(f"train.device: {t.device!r} but CUDA is not available here; use cpu")
         torch.set_num_threads(t.threads or os.cpu_count() or 1)
-        # Denormal floats (tiny Adam moments, near-dead ReLUs) run ~100x slower on x86 CPUs;
-        # flushing them to zero changes no result that matters and speeds a round up ~15 %.
-        torch.set_flush_denormal(True)
         env_ss, buf_ss, learn_ss = np.random.SeedSequence(t.seed).spawn(3)
         # Whatever can refuse the config (memory estimates, unplaceable geometry) runs before
         # the run folder is created, so a refused run leaves nothing behind.
@@ -275,6 +272,10 @@ class Trainer:
 
         t = self.run.train
         start, cpu0 = time.perf_counter(), time.process_time()
+        # Denormal floats (tiny Adam moments, near-dead ReLUs) run ~100x slower on x86 CPUs;
+        # flushing them to zero while training speeds a round up ~15 %. It is process-wide
+        # CPU state, so it is switched off again when the loop ends.
+        torch.set_flush_denormal(True)
         bar = tqdm(
             total=t.episodes,
             initial=min(self.c.episodes, t.episodes),
@@ -328,6 +329,7 @@ class Trainer:
                 f"{self.c.episodes} episodes, {self.c.updates} updates\n"
             )
         finally:
+            torch.set_flush_denormal(False)
             bar.close()
             self.metrics.close()
             if tb is not None:
