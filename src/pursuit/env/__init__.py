@@ -3,7 +3,8 @@
 The kernels are compiled by numba and cached on disk. numba keys its cache on the file of
 each compiled function only, so an edit to a kernel that another one inlines would leave
 stale machine code behind; the cache therefore lives in a folder named after a hash of all
-kernel sources and the numba version (``PURSUIT_NUMBA_CACHE`` overrides its parent).
+kernel sources and the numba version, under ``~/.cache/pursuit/numba`` (``XDG_CACHE_HOME``
+is honoured; ``PURSUIT_NUMBA_CACHE`` overrides the parent folder).
 """
 
 import hashlib
@@ -19,7 +20,9 @@ def _cache_dir() -> str:
     h = hashlib.sha256(numba.__version__.encode())
     for src in sorted(_HERE.glob("*.py")):
         h.update(src.name.encode() + src.read_bytes())
-    root = os.environ.get("PURSUIT_NUMBA_CACHE") or str(_HERE / "__pycache__" / "numba")
+    # A user cache folder, not the package's: site-packages may be read-only.
+    xdg = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    root = os.environ.get("PURSUIT_NUMBA_CACHE") or os.path.join(xdg, "pursuit", "numba")
     return str(Path(root) / h.hexdigest()[:16])
 
 
