@@ -24,6 +24,7 @@ from typing import Any
 from tqdm.auto import tqdm
 
 from pursuit.evaluate import evaluate
+from pursuit.experiments.stats import fmt_ci
 from pursuit.render import render_scripted
 
 __all__ = ["run_demo", "summary_markdown"]
@@ -45,12 +46,8 @@ def _finite(x: Any) -> Any:
 
 def _fmt(c: dict[str, Any], digits: int = 2) -> str:
     """``mean [lo, hi]`` of a :func:`pursuit.evaluate.mean_ci` / ``wilson_ci`` record."""
-    mean, lo, hi = (c.get(k) for k in ("mean", "lo", "hi"))
-    if mean is None:
-        return "—"
-    if lo is None or hi is None:
-        return f"{mean:.{digits}f}"
-    return f"{mean:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"
+    mean, lo, hi = (math.nan if c.get(k) is None else float(c[k]) for k in ("mean", "lo", "hi"))
+    return fmt_ci(mean, lo, hi, digits)
 
 
 def summary_markdown(summary: dict[str, Any]) -> str:
