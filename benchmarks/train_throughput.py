@@ -49,6 +49,9 @@ Fairness rules:
 * Everything runs in this one process with the same torch intra-op thread count for every
   contender (``--threads``, default 2: ``torch.set_num_threads`` plus the OMP/MKL/OpenBLAS/Numba
   and pursuit env-pool variables, set before torch is imported); it is checked after set-up.
+  Denormal floats are flushed to zero for every contender (``torch.set_flush_denormal``, a
+  process-wide switch), as pursuit's ``Trainer.run_loop`` does while it trains;
+  ``--no-flush-denormal`` measures everyone without it.
 * Contenders are interleaved: each repetition runs every contender once (2 rounds each by
   default), in an order rotated from one repetition to the next; the end-to-end repetitions of
   pursuit run inside BenchMARL's ``on_batch_collected`` callback, off BenchMARL's clock, between
@@ -642,6 +645,12 @@ def main(argv: list[str] | None = None) -> int:
         "--profile-rounds", type=int, default=1, help="rounds inside the profile (default 1)"
     )
     ap.add_argument("--threads", type=int, default=2, help="torch threads for every contender")
+    ap.add_argument(
+        "--no-flush-denormal",
+        action="store_true",
+        help="leave denormal floats unflushed (default: flushed for every contender, as "
+        "pursuit's Trainer.run_loop does while it trains)",
+    )
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT, help="JSON output path")
     args = ap.parse_args(argv)
     mode_name = "quick" if args.quick else "default"
@@ -664,6 +673,10 @@ def main(argv: list[str] | None = None) -> int:
         )
         return 2
     torch.set_num_threads(args.threads)
+    # pursuit's Trainer.run_loop flushes denormals while it trains; the setting is process-wide,
+    # so every contender here runs under the same one.
+    flush = not args.no_flush_denormal
+    torch.set_flush_denormal(flush)
 
     bm: Any = None
     bm_reason: str | None = "--skip-benchmarl"
@@ -862,6 +875,7 @@ def main(argv: list[str] | None = None) -> int:
                     lrn.update(batches[(2 + i) % len(batches)])
             profile_table = prof.key_averages().table(sort_by="self_cpu_time_total", row_limit=30)
     finally:
+        torch.set_flush_denormal(False)
         for close in closers:
             with contextlib.suppress(Exception):
                 close()
@@ -908,7 +922,9 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"\nthreads: torch.set_num_threads({args.threads}) for every contender, all in this one "
         f"process (checked after set-up: {threads_now}); OMP/MKL/OpenBLAS/Numba/pursuit-env "
-        f"threads {args.threads}. Load average {load_start} at start, {loadavg()} at end; "
+        f"threads {args.threads}; denormals {'flushed' if flush else 'not flushed'} for all"
+        f" (torch.set_flush_denormal, as Trainer.run_loop). Load average {load_start} at start, "
+        f"{loadavg()} at end; "
         f"{reps_done} update-round repetitions of {k} rounds; phases "
         + ", ".join(f"{kk} {v:.0f} s" for kk, v in phase_s.items())
     )
@@ -1003,6 +1019,7 @@ def main(argv: list[str] | None = None) -> int:
         },
         "config": {
             "threads": args.threads,
+            "flush_denormal": flush,
             "num_envs": NUM_ENVS,
             "batch": BATCH,
             "hidden": list(HIDDEN),
