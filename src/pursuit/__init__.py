@@ -4,7 +4,7 @@ from pursuit.config import ConfigError, ScenarioConfig, load_scenario
 from pursuit.env.core import SpawnError, StepOut
 from pursuit.env.vector import ActionError, VecEnv, make_vec_env
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 __all__ = [
     "ActionError",

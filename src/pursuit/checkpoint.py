@@ -29,7 +29,10 @@ import torch
 
 from pursuit.errors import CheckpointError
 
-FORMAT_VERSION = 1
+#: 2: (N, out, in) weights and per-team slices of the group Adam state (pursuit 0.2).
+FORMAT_VERSION = 2
+#: Older formats this pursuit cannot read (1: (N, in, out) weights, per-team torch Adam state).
+OLDEST_FORMAT_VERSION = 2
 FILES = ("state.pt", "buffer.pt")
 MANIFEST = "manifest.json"
 PREFIX = "ckpt-"
@@ -286,6 +289,12 @@ def verify(path: Path) -> dict[str, Any]:
         raise CheckpointError(
             f"{mpath}: unreadable manifest ({type(exc).__name__}: {exc})"
         ) from None
+    if version < OLDEST_FORMAT_VERSION:
+        raise CheckpointError(
+            f"{path}: format version {version} was written by an older pursuit, whose network "
+            f"and optimiser layout this one ({FORMAT_VERSION}) does not read; retrain, or "
+            "resume with the pursuit that wrote it"
+        )
     if version > FORMAT_VERSION:
         raise CheckpointError(
             f"{path}: format version {version} is newer than this pursuit "

@@ -427,18 +427,13 @@ def _check_finite_state(learner: Learner, ckpt: Path | None) -> None:
                 raise NumericalError(
                     f"non-finite {t} parameter {name!r} at checkpoint time: not saved{keep}"
                 )
-        for which, opt in zip(("actor", "critic"), learner.optim[t]):
-            for st in opt.state.values():
-                for k, v in st.items():
-                    if (
-                        torch.is_tensor(v)
-                        and v.is_floating_point()
-                        and not bool(torch.isfinite(v).all())
-                    ):
-                        raise NumericalError(
-                            f"non-finite {t} {which} optimiser state {k!r} at "
-                            f"checkpoint time: not saved{keep}"
-                        )
+        for which, st in learner.optimizer_state(t).items():
+            for k in ("exp_avg", "exp_avg_sq"):
+                if not all(bool(torch.isfinite(v).all()) for v in st[k]):
+                    raise NumericalError(
+                        f"non-finite {t} {which} optimiser state {k!r} at "
+                        f"checkpoint time: not saved{keep}"
+                    )
 
 
 def _where_nonfinite(reward: np.ndarray, obs: dict[str, np.ndarray], names: tuple[str, ...]) -> str:

@@ -5,13 +5,14 @@ import torch
 
 from pursuit.algos.learner import Learner
 from pursuit.algos.losses import critic_loss, critic_target
+from pursuit.algos.reference import batch_tensors, team_batch
 from pursuit.runconfig import load_run
 
 
 def _mlp(net, k, x):
     """Agent k's MLP written out by hand."""
     for j, layer in enumerate(net.layers):
-        x = x @ layer.weight[k] + layer.bias[k, 0]
+        x = x @ layer.weight[k].T + layer.bias[k]
         if j < len(net.layers) - 1:
             x = torch.relu(x)
     return torch.tanh(x) if net.tanh_out else x
@@ -39,9 +40,9 @@ def test_critic_target_by_hand_imddpg_1v1() -> None:
         "rew": np.array([[1.0, -1.0], [2.0, 0.5]], f),
         "term": np.array([False, True]),
     }
-    bt = learner._batch_tensors(batch)
+    bt = batch_tensors(learner, batch)
     team = learner.teams["pursuer"]
-    b = learner.team_batch("pursuer", bt)
+    b = team_batch(learner, "pursuer", bt)
     y = critic_target(team.critic_target, "local", b, team.idx, 0.9, None)
     scale = learner.scale["pursuer"]
     with torch.no_grad():

@@ -12,10 +12,10 @@ def _as_loop(net: BatchedMLP, k: int) -> nn.Sequential:
     """Agent k's slice of the batched net as an ordinary nn.Linear stack."""
     layers: list[nn.Module] = []
     for j, layer in enumerate(net.layers):
-        lin = nn.Linear(layer.weight.shape[1], layer.weight.shape[2])
+        lin = nn.Linear(layer.weight.shape[2], layer.weight.shape[1])
         with torch.no_grad():
-            lin.weight.copy_(layer.weight[k].T)
-            lin.bias.copy_(layer.bias[k, 0])
+            lin.weight.copy_(layer.weight[k])
+            lin.bias.copy_(layer.bias[k])
         layers.append(lin)
         if j < len(net.layers) - 1:
             layers.append(nn.ReLU())
@@ -42,7 +42,7 @@ def test_batched_gradients_equal_per_agent_loop() -> None:
     for k in range(2):
         ref = _as_loop(net, k)
         ref(x[k]).pow(2).sum().backward()
-        torch.testing.assert_close(net.layers[0].weight.grad[k], ref[0].weight.grad.T)
+        torch.testing.assert_close(net.layers[0].weight.grad[k], ref[0].weight.grad)
 
 
 def test_init_bounds_match_nn_linear() -> None:

@@ -8,6 +8,7 @@ from pursuit.algos.learner import Learner
 from pursuit.algos.losses import actor_loss, critic_target
 from pursuit.algos.networks import BatchedMLP
 from pursuit.algos.perturbations import adversarial_actions, perturbation_eps, state_attack
+from pursuit.algos.reference import batch_tensors, team_batch
 from pursuit.algos.views import joint_input, with_own
 from pursuit.runconfig import load_run
 
@@ -103,9 +104,9 @@ def _batch(b: int = 32, seed: int = 0) -> dict[str, np.ndarray]:
 
 
 def _actor_grads(learner: Learner, eps_on: bool) -> list[torch.Tensor]:
-    bt = learner._batch_tensors(_batch())
+    bt = batch_tensors(learner, _batch())
     team = learner.teams["pursuer"]
-    b = learner.team_batch("pursuer", bt)
+    b = team_batch(learner, "pursuer", bt)
     loss = actor_loss(
         team.actor, team.critic, "joint", b, team.idx, team.eps if eps_on else None, 0.0
     )
@@ -124,7 +125,7 @@ def test_adversarial_perturbation_changes_the_actor_gradient() -> None:
 def test_adversarial_perturbation_changes_the_critic_target() -> None:
     learner = _learners(adv_eps_teammates=0.5, adv_eps_opponents=0.5)
     team = learner.teams["pursuer"]
-    b = learner.team_batch("pursuer", learner._batch_tensors(_batch()))
+    b = team_batch(learner, "pursuer", batch_tensors(learner, _batch()))
     y_adv = critic_target(team.critic_target, "joint", b, team.idx, 0.95, team.eps)
     y_plain = critic_target(team.critic_target, "joint", b, team.idx, 0.95, None)
     assert (y_adv < y_plain + 1e-6).float().mean() > 0.9  # pushed towards lower Q'

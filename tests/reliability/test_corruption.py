@@ -171,6 +171,12 @@ DAMAGE = [
         "SHA-256 does not match",
     ),
     (
+        "older-format-version",
+        _edit_manifest(_set("format_version", value=checkpoint.OLDEST_FORMAT_VERSION - 1)),
+        "",
+        "written by an older pursuit",
+    ),
+    (
         "newer-format-version",
         _edit_manifest(_set("format_version", value=checkpoint.FORMAT_VERSION + 1)),
         "",

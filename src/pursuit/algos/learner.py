@@ -3,6 +3,12 @@
 ``Learner.act`` selects every agent's action (with exploration and, for A2-MADDPG, the
 state attack while training); ``Learner.update`` runs one update round — one gradient step
 per agent of every learned team on a shared minibatch, then the soft target updates.
+
+Storage: the teams whose agents share a layout (observation width and critic view — both
+teams of the paper's games, whatever their algorithms, except IMDDPG against a joint
+critic) form one *group*, whose networks are single (G, …) tensors; each team's modules
+hold views of its rows, so acting, checkpoints and tests see per-team networks while the
+round (:mod:`pursuit.algos.fused`) runs over all G agents at once.
 """
 
 from __future__ import annotations
@@ -14,10 +20,11 @@ import numpy as np
 import torch
 from torch import nn
 
-from pursuit.algos.losses import TeamBatch, actor_loss, critic_loss, critic_target
-from pursuit.algos.networks import BatchedMLP, clip_grad_norm_per_agent, soft_update
+from pursuit.algos.fused import GroupNets, RoundInputs, clip_per_agent_
+from pursuit.algos.networks import BatchedMLP
 from pursuit.algos.perturbations import perturbation_eps, state_attack
 from pursuit.algos.views import critic_input, critic_input_dim, with_own
+from pursuit.allocator import retain_freed_memory
 from pursuit.config import ScenarioConfig
 from pursuit.errors import NumericalError
 from pursuit.runconfig import ALGOS, AlgoSpec, RunConfig
@@ -43,10 +50,58 @@ def obs_scale(cfg: ScenarioConfig, team: str, enabled: bool = True) -> np.ndarra
     return s.astype(np.float32)
 
 
-def _check_finite(loss: torch.Tensor, name: str) -> None:
-    """Stop before a non-finite loss reaches any weight (one host sync per loss)."""
-    if not bool(torch.isfinite(loss).all()):
-        raise NumericalError(name)
+NETS = ("actor", "critic", "actor_target", "critic_target")
+
+
+def _share(mods: list[BatchedMLP]) -> list[torch.Tensor]:
+    """Stack the same-shaped networks of several teams into one (G, …) tensor per parameter,
+    and make each team's parameters views of its rows. Returns the stacked tensors in
+    :data:`pursuit.algos.fused.Net` order."""
+    out: list[torch.Tensor] = []
+    for i in range(len(mods[0].layers)):
+        for name in ("weight", "bias"):
+            ps = [getattr(m.layers[i], name) for m in mods]
+            stacked = torch.cat([p.detach() for p in ps]).contiguous()
+            start = 0
+            for m, p in zip(mods, ps):
+                rows = stacked[start : start + p.shape[0]]
+                setattr(m.layers[i], name, nn.Parameter(rows, requires_grad=p.requires_grad))
+                start += p.shape[0]
+            out.append(stacked)
+    return out
+
+
+def _adam(params: list[torch.Tensor], lr: float) -> torch.optim.Optimizer:
+    """Adam over (G, …) tensors (elementwise, so it equals G separate ones), its state made
+    up front so that checkpoints always hold it."""
+    dev = params[0].device
+    opt = torch.optim.Adam(params, lr=lr, fused=dev.type in ("cpu", "cuda"))
+    for p in params:
+        opt.state[p] = {
+            "step": torch.zeros((), dtype=torch.float32, device=dev),
+            "exp_avg": torch.zeros_like(p),
+            "exp_avg_sq": torch.zeros_like(p),
+        }
+    return opt
+
+
+def _step(
+    opt: torch.optim.Optimizer, params: list[torch.Tensor], grads: list[torch.Tensor]
+) -> None:
+    for p, g in zip(params, grads):
+        p.grad = g
+    opt.step()
+    for p in params:
+        p.grad = None
+
+
+class Group(GroupNets):
+    """A :class:`GroupNets` with the teams it holds and their optimisers."""
+
+    teams: list[str]
+    team_rows: dict[str, slice]
+    opt_actor: torch.optim.Optimizer
+    opt_critic: torch.optim.Optimizer
 
 
 class TeamLearner(nn.Module):
@@ -87,17 +142,6 @@ class TeamLearner(nn.Module):
         self.register_buffer("eps", eps)
         self.adversarial = spec.adversarial
 
-    def make_optimizers(
-        self, run: RunConfig
-    ) -> tuple[torch.optim.Optimizer, torch.optim.Optimizer]:
-        lc = run.learner
-        # Adam is elementwise, so one optimizer over (N, …) tensors equals N separate ones.
-        kw: dict[str, Any] = {"foreach": True}
-        return (
-            torch.optim.Adam(self.actor.parameters(), lr=lc.actor_lr, **kw),
-            torch.optim.Adam(self.critic.parameters(), lr=lc.critic_lr, **kw),
-        )
-
 
 class Learner:
     """Every agent's policy in one game, and the update round of the learned teams."""
@@ -105,6 +149,7 @@ class Learner:
     def __init__(self, run: RunConfig, seed: int = 0) -> None:
         from pursuit.scripted import make_scripted
 
+        retain_freed_memory()  # process-wide: see pursuit.allocator
         self.run = run
         cfg = run.scenario
         self.device = torch.device(run.train.device)
@@ -125,7 +170,6 @@ class Learner:
         self.scripted_rng = np.random.default_rng(scripted_ss)
         self.teams: dict[str, TeamLearner] = {}
         self.scripted: dict[str, Any] = {}
-        self.optim: dict[str, tuple[torch.optim.Optimizer, torch.optim.Optimizer]] = {}
         for t in TEAMS:
             player = run.player(t)
             if player in ALGOS:
@@ -141,9 +185,42 @@ class Learner:
                     init_gen,
                 ).to(self.device)
                 self.teams[t] = team
-                self.optim[t] = team.make_optimizers(run)
             else:
                 self.scripted[t] = make_scripted(player, t, cfg, rng=self.scripted_rng)
+        self.x_scale = torch.cat([self.scale[t].repeat(self.n[t]) for t in TEAMS])
+        self.groups = self._make_groups(dims)
+        self.group_of = {t: g for g in self.groups for t in g.teams}
+        # Each team's (actor, critic) optimisers: those of its group.
+        self.optim = {t: (g.opt_actor, g.opt_critic) for t, g in self.group_of.items()}
+
+    def _make_groups(self, dims: dict[str, int]) -> list[Group]:
+        lc, num = self.run.learner, sum(self.n.values())
+        by_layout: dict[tuple[str, int], list[str]] = {}
+        for t, team in self.teams.items():  # in TEAMS order: a group's rows are contiguous
+            by_layout.setdefault((team.spec.view, dims[t]), []).append(t)
+        obs_start = {"pursuer": 0, "evader": dims["pursuer"] * self.n["pursuer"]}
+        groups: list[Group] = []
+        for (view, d), teams in by_layout.items():
+            members = [self.teams[t] for t in teams]
+            nets = {k: _share([getattr(m, k) for m in members]) for k in NETS}
+            eps: torch.Tensor | None = None
+            if any(m.adversarial for m in members):
+                eps = torch.cat(
+                    [m.eps if m.adversarial else torch.zeros_like(m.eps) for m in members]
+                )
+            first, last = teams[0], teams[-1]
+            rows = (int(self.idx[first][0]), int(self.idx[last][-1]) + 1)
+            obs_rows = (obs_start[first], obs_start[last] + d * self.n[last])
+            g = Group(view, rows, obs_rows, d, eps=eps, num_agents=num, **nets)
+            g.teams = teams
+            g.team_rows = {
+                t: slice(int(self.idx[t][0]) - rows[0], int(self.idx[t][-1]) + 1 - rows[0])
+                for t in teams
+            }
+            g.opt_actor = _adam(g.actor, lc.actor_lr)
+            g.opt_critic = _adam(g.critic, lc.critic_lr)
+            groups.append(g)
+        return groups
 
     # ------------------------------------------------------------------ acting
     def _scaled(self, obs: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
@@ -201,93 +278,108 @@ class Learner:
         return chosen.transpose(0, 1)
 
     # ------------------------------------------------------------------ learning
-    def _batch_tensors(self, batch: dict[str, np.ndarray]) -> dict[str, Any]:
+    def round_inputs(self, batch: dict[str, np.ndarray]) -> RoundInputs:
+        """A sampled minibatch as the groups read it: feature-major, scaled, with every
+        agent's target action at the next observation (scripted teams act on it)."""
         dev = self.device
-        obs = {t: torch.as_tensor(batch[f"obs_{t}"], device=dev) * self.scale[t] for t in TEAMS}
-        nxt = {
-            t: torch.as_tensor(batch[f"next_obs_{t}"], device=dev) * self.scale[t] for t in TEAMS
-        }
-        with torch.no_grad():
-            next_act = []
-            for t in TEAMS:
-                if t in self.teams:
-                    a = self.teams[t].actor_target(nxt[t].transpose(0, 1)).transpose(0, 1)
-                else:
-                    a = torch.as_tensor(
-                        self.scripted[t].act(batch[f"next_obs_{t}"]),
-                        dtype=torch.float32,
-                        device=dev,
-                    )
-                next_act.append(a)
-        return {
-            "obs": obs,
-            "next_obs": nxt,
-            "x": torch.cat([obs[t].flatten(1) for t in TEAMS], dim=1),
-            "x_next": torch.cat([nxt[t].flatten(1) for t in TEAMS], dim=1),
-            "act": torch.as_tensor(batch["act"], device=dev),
-            "next_act": torch.cat(next_act, dim=1),
-            "rew": torch.as_tensor(batch["rew"], device=dev),
-            "not_term": 1.0 - torch.as_tensor(batch["term"], device=dev).float(),
-        }
+        b = batch["act"].shape[0]
 
-    def team_batch(self, t: str, bt: dict[str, Any]) -> TeamBatch:
-        return TeamBatch(
-            obs=bt["obs"][t],
-            next_obs=bt["next_obs"][t],
-            x=bt["x"],
-            x_next=bt["x_next"],
-            act=bt["act"],
-            next_act=bt["next_act"],
-            rew=bt["rew"][:, self.idx[t]].T,
-            not_term=bt["not_term"],
+        def stack(prefix: str) -> torch.Tensor:
+            x = torch.cat(
+                [torch.as_tensor(batch[f"{prefix}{t}"], device=dev).reshape(b, -1) for t in TEAMS],
+                dim=1,
+            )
+            return (x * self.x_scale).t().contiguous()
+
+        xT, xnT = stack("obs_"), stack("next_obs_")
+        pieces: list[torch.Tensor] = []
+        done: set[int] = set()
+        for t in TEAMS:
+            if t in self.teams:
+                g = self.group_of[t]
+                if id(g) not in done:  # a group's teams are consecutive in TEAMS order
+                    done.add(id(g))
+                    pieces.append(g.act_target(xnT).reshape(-1, b))
+            else:
+                a = self.scripted[t].act(batch[f"next_obs_{t}"])
+                pieces.append(
+                    torch.as_tensor(a, dtype=torch.float32, device=dev).reshape(b, -1).t()
+                )
+        return RoundInputs(
+            xT=xT,
+            xnT=xnT,
+            aT=torch.as_tensor(batch["act"], device=dev).reshape(b, -1).t().contiguous(),
+            anT=torch.cat(pieces, dim=0) if len(pieces) > 1 else pieces[0],
+            rew=torch.as_tensor(batch["rew"], device=dev).t(),
+            not_term=1.0 - torch.as_tensor(batch["term"], device=dev).float(),
         )
 
+    @staticmethod
+    def _check(g: Group, loss: torch.Tensor, norms: torch.Tensor, what: str) -> None:
+        """Stop before a non-finite loss or gradient reaches any weight (one host sync)."""
+        if not bool(torch.isfinite(loss.sum() + norms.sum())):
+            for t, sl in g.team_rows.items():
+                if not bool(torch.isfinite(loss[sl].sum() + norms[sl].sum())):
+                    raise NumericalError(f"{t}/{what}")
+            raise NumericalError(f"{g.teams[0]}/{what}")
+
+    @torch.no_grad()
     def update(self, batch: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
-        """One round: for every learned team, a critic step then an actor step per agent
-        (all agents at once), then soft target updates. Returns per-agent losses (n,)."""
+        """One round: for every learned agent, a critic step then an actor step (all agents
+        of a group at once), then soft target updates. Returns per-agent losses (n,)."""
         lc = self.run.learner
-        bt = self._batch_tensors(batch)
-        stats: dict[str, torch.Tensor] = {}
-        for t, team in self.teams.items():
-            b = self.team_batch(t, bt)
-            eps = team.eps if team.adversarial else None
-            opt_a, opt_c = self.optim[t]
-            y = critic_target(team.critic_target, team.spec.view, b, team.idx, lc.gamma, eps)
-            lc_k = critic_loss(team.critic, team.spec.view, b, team.idx, y)
-            _check_finite(lc_k, f"{t}/critic_loss")
-            opt_c.zero_grad(set_to_none=True)
-            lc_k.sum().backward()
-            clip_grad_norm_per_agent(list(team.critic.parameters()), lc.grad_clip)
-            opt_c.step()
-            la_k = actor_loss(
-                team.actor, team.critic, team.spec.view, b, team.idx, eps, lc.action_reg
-            )
-            _check_finite(la_k, f"{t}/actor_loss")
-            params = list(team.actor.parameters())
-            for p, g in zip(params, torch.autograd.grad(la_k.sum(), params)):
-                p.grad = g
-            clip_grad_norm_per_agent(params, lc.grad_clip)
-            opt_a.step()
-            stats[f"{t}/critic_loss"] = lc_k.detach()
-            stats[f"{t}/actor_loss"] = la_k.detach()
-        for team in self.teams.values():
-            soft_update(team.actor_target, team.actor, lc.tau)
-            soft_update(team.critic_target, team.critic, lc.tau)
-        return stats
+        inp = self.round_inputs(batch)
+        losses: dict[str, torch.Tensor] = {}
+        for g in self.groups:
+            loss_c, grads = g.critic_grads(inp, lc.gamma)
+            self._check(g, loss_c, clip_per_agent_(grads, lc.grad_clip), "critic_loss")
+            _step(g.opt_critic, g.critic, grads)
+            loss_a, grads = g.actor_grads(inp, lc.action_reg)
+            self._check(g, loss_a, clip_per_agent_(grads, lc.grad_clip), "actor_loss")
+            _step(g.opt_actor, g.actor, grads)
+            for t, sl in g.team_rows.items():
+                losses[f"{t}/critic_loss"] = loss_c[sl]
+                losses[f"{t}/actor_loss"] = loss_a[sl]
+        for g in self.groups:
+            torch._foreach_lerp_(g.actor_target, g.actor, lc.tau)
+            torch._foreach_lerp_(g.critic_target, g.critic, lc.tau)
+        return {
+            f"{t}/{k}": losses[f"{t}/{k}"]
+            for t in self.teams
+            for k in ("critic_loss", "actor_loss")
+        }
+
+    def optimizer_state(self, t: str) -> dict[str, dict[str, Any]]:
+        """Team ``t``'s rows of its group's Adam state: {"actor"|"critic": {"step": float,
+        "exp_avg": [tensor, …], "exp_avg_sq": [tensor, …]}} (views, in parameter order)."""
+        g = self.group_of[t]
+        sl = g.team_rows[t]
+        out: dict[str, dict[str, Any]] = {}
+        for which, opt, params in (
+            ("actor", g.opt_actor, g.actor),
+            ("critic", g.opt_critic, g.critic),
+        ):
+            st = [opt.state[p] for p in params]
+            out[which] = {
+                "step": float(st[0]["step"]),
+                "exp_avg": [s["exp_avg"][sl] for s in st],
+                "exp_avg_sq": [s["exp_avg_sq"][sl] for s in st],
+            }
+        return out
 
     # ------------------------------------------------------------------ state
     def state_dict(self) -> dict[str, Any]:
+        """Every tensor and generator of the learner, per team (copies, not views)."""
         out: dict[str, Any] = {
             "noise_gen": self.noise_gen.get_state(),
             "scripted_rng": self.scripted_rng.bit_generator.state,
         }
         for t, team in self.teams.items():
-            opt_a, opt_c = self.optim[t]
-            out[t] = {
-                "nets": team.state_dict(),
-                "opt_actor": opt_a.state_dict(),
-                "opt_critic": opt_c.state_dict(),
-            }
+            adam = self.optimizer_state(t)
+            for st in adam.values():
+                for k in ("exp_avg", "exp_avg_sq"):
+                    st[k] = [v.clone() for v in st[k]]
+            out[t] = {"nets": {k: v.clone() for k, v in team.state_dict().items()}, "adam": adam}
         return out
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -295,6 +387,14 @@ class Learner:
         self.scripted_rng.bit_generator.state = state["scripted_rng"]
         for t, team in self.teams.items():
             team.load_state_dict(state[t]["nets"])
-            opt_a, opt_c = self.optim[t]
-            opt_a.load_state_dict(state[t]["opt_actor"])
-            opt_c.load_state_dict(state[t]["opt_critic"])
+            g = self.group_of[t]
+            for which, opt, params in (
+                ("actor", g.opt_actor, g.actor),
+                ("critic", g.opt_critic, g.critic),
+            ):
+                saved = state[t]["adam"][which]
+                for i, p in enumerate(params):
+                    st = opt.state[p]
+                    st["step"].fill_(saved["step"])
+                    for k in ("exp_avg", "exp_avg_sq"):
+                        st[k][g.team_rows[t]].copy_(saved[k][i])

@@ -1,7 +1,8 @@
-"""Networks batched over the agents of a team: one weight tensor (N, in, out) per layer.
+"""Networks batched over agents: one weight tensor (N, out, in) and one bias (N, out) per layer.
 
 All N agents' MLPs run as one batched matmul (``torch.baddbmm``): no Python loop over
-agents. Agent n's slice is exactly an ordinary ``nn.Linear`` stack with the same init.
+agents. Agent n's slice is exactly an ordinary ``nn.Linear`` stack (same layout, same init).
+The update round (:mod:`pursuit.algos.fused`) reads these tensors directly.
 """
 
 from __future__ import annotations
@@ -14,7 +15,10 @@ from torch import nn
 
 
 class BatchedLinear(nn.Module):
-    """N independent affine maps: (N, B, in) → (N, B, out). Init as ``nn.Linear``."""
+    """N independent affine maps: (N, B, in) → (N, B, out). Init as ``nn.Linear``.
+
+    ``weight`` is (N, out, in) and ``bias`` (N, out), agent-major like ``nn.Linear``'s.
+    """
 
     def __init__(
         self, n: int, d_in: int, d_out: int, generator: torch.Generator | None = None
@@ -23,11 +27,11 @@ class BatchedLinear(nn.Module):
         bound = 1.0 / math.sqrt(d_in)  # nn.Linear's kaiming_uniform(a=√5) = U(±1/√in)
         w = (torch.rand(n, d_in, d_out, generator=generator) * 2 - 1) * bound
         b = (torch.rand(n, 1, d_out, generator=generator) * 2 - 1) * bound
-        self.weight = nn.Parameter(w)
-        self.bias = nn.Parameter(b)
+        self.weight = nn.Parameter(w.transpose(1, 2).contiguous())
+        self.bias = nn.Parameter(b.reshape(n, d_out))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return torch.baddbmm(self.bias, x, self.weight)
+        return torch.baddbmm(self.bias.unsqueeze(1), x, self.weight.transpose(1, 2))
 
 
 class BatchedMLP(nn.Module):

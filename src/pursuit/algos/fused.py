@@ -1,0 +1,279 @@
+"""The update round as explicit forward and backward passes over every agent of a group at once.
+
+:mod:`pursuit.algos.losses` states the losses readably, for autograd; this module computes the
+same round (critic step, actor step, soft updates; Eq 13–16 and, for A2-MADDPG, Eq 28–32)
+with the backward passes written out, because on a CPU the cost of a round at the paper's
+sizes is mostly per-op overhead and allocation, not arithmetic. Written out, a round is
+about 120 tensor ops for all agents of both teams, against about 640 for autograd over
+per-team modules; ``tests/algos/test_fused.py`` holds it to the autograd reference
+(:mod:`pursuit.algos.reference`) for every algorithm, view and team mix.
+
+Layout: a group of G agents shares one set of tensors per network, ``net = [W_1, b_1, …,
+W_L, b_L]`` with W_l (G, out, in) and b_l (G, out) (the :class:`BatchedLinear` storage).
+Activations are feature-major, (G, features, B), so every matmul reads contiguous memory.
+Joint critics (MADDPG) all read the same input z = [x; a] (Dz, B): their first layers run
+as one (G·H, Dz) × (Dz, B) matmul, and a critic whose input differs from z in a few action
+slots (its own μ_k(s_k), or the adversarial a*) gets a rank-2N correction W_1^a Δa instead
+of a second pass over z.
+
+Everything here is a pure function of tensors; the caller holds the state.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import torch
+
+Net = Sequence[torch.Tensor]
+
+
+def _affine(w: torch.Tensor, b: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+    """W x + b, (G, out, B), for W (G, out, in), b (G, out), x (G, in, B)."""
+    return torch.bmm(w, x).add_(b.unsqueeze(2))
+
+
+def first_layer(net: Net, x: torch.Tensor) -> torch.Tensor:
+    """Pre-activation of layer 1: x (G, in, B) per agent, or (in, B) shared by all agents."""
+    w, b = net[0], net[1]
+    if x.dim() == 2:  # one input for all G agents: a single matmul
+        g, out, d_in = w.shape
+        return torch.mm(w.reshape(g * out, d_in), x).view(g, out, -1).add_(b.unsqueeze(2))
+    return _affine(w, b, x)
+
+
+def tail(
+    net: Net, pre1: torch.Tensor, keep: bool = False
+) -> tuple[list[torch.Tensor], torch.Tensor]:
+    """Layers 2…L from the first layer's pre-activation, which is overwritten by its ReLU
+    unless ``keep``.
+
+    Returns the hidden post-ReLU activations [h_1, …, h_{L−1}] and the output (G, out, B)
+    before any output nonlinearity.
+    """
+    hs = [torch.relu(pre1) if keep else pre1.relu_()]
+    for i in range(2, len(net), 2):
+        y = _affine(net[i], net[i + 1], hs[-1])
+        if i + 2 < len(net):
+            hs.append(y.relu_())
+    return hs, y
+
+
+def forward(net: Net, x: torch.Tensor) -> tuple[list[torch.Tensor], torch.Tensor]:
+    """The whole MLP: (hidden activations, output pre-activation (G, out, B))."""
+    return tail(net, first_layer(net, x))
+
+
+def backward(
+    net: Net,
+    x: torch.Tensor | None,
+    hs: Sequence[torch.Tensor],
+    dy: torch.Tensor,
+) -> tuple[list[torch.Tensor] | None, torch.Tensor]:
+    """Back-propagate dL/d(output) ``dy`` (G, out, B) through an MLP run by :func:`forward`.
+
+    ``x`` is the forward input (per agent or shared): the parameter gradients are returned
+    in ``net``'s order. With ``x=None`` only the input side is computed (a critic being
+    differentiated for an actor). Also returns dL/d(pre-activation of layer 1) (G, H, B).
+    """
+    n_layers = len(net) // 2
+    grads: list[torch.Tensor] = [dy] * len(net)
+    d = dy
+    for layer in reversed(range(n_layers)):
+        inp = hs[layer - 1] if layer else x
+        if x is not None and inp is not None:
+            grads[2 * layer + 1] = d.sum(2)
+            if inp.dim() == 2:  # a shared input: one matmul for every agent's weights
+                g, out, _ = d.shape
+                grads[2 * layer] = torch.mm(d.reshape(g * out, -1), inp.t()).view(g, out, -1)
+            else:
+                grads[2 * layer] = torch.bmm(d, inp.transpose(1, 2))
+        if layer:
+            back = torch.bmm(net[2 * layer].transpose(1, 2), d)
+            # the ReLU's backward, in place (h > 0 exactly where its input was)
+            d = torch.ops.aten.threshold_backward.grad_input(
+                back, hs[layer - 1], 0.0, grad_input=back
+            )
+    return (grads if x is not None else None), d
+
+
+def value_grad(net: Net, hs: Sequence[torch.Tensor], b: int) -> torch.Tensor:
+    """dQ/d(pre-activation of layer 1) (G, H, B) of a critic's outputs Q (G, 1, B), each
+    sample separately (the gradient of Q summed over the batch)."""
+    g = hs[0].shape[0]
+    ones = torch.ones(g, 1, b, dtype=hs[0].dtype, device=hs[0].device)
+    return backward(net, None, hs, ones)[1]
+
+
+def adversarial_delta(
+    grad_a: torch.Tensor, actions: torch.Tensor, eps: torch.Tensor
+) -> torch.Tensor:
+    """Eq 30–32 as a change of the joint action: a*_j − a_j, (G, 2N, B).
+
+    grad_a (G, 2N, B): ∇_a Q_k per sample; actions (2N, B) or (G, 2N, B) the joint actions
+    it was taken at; eps (G, N) the step sizes (0 on the own slot). Each agent's 2-vector
+    is normalised per sample: a*_j = clip(a_j − ε_kj g_j / ‖g_j‖, −1, 1).
+    """
+    g, two_n, b = grad_a.shape
+    n = two_n // 2
+    g4 = grad_a.view(g, n, 2, b)
+    unit = g4 / torch.linalg.vector_norm(g4, dim=2, keepdim=True).clamp_min(1e-12)
+    a4 = actions.reshape(-1, n, 2, b)
+    moved = torch.addcmul(a4, eps.view(g, n, 1, 1), unit, value=-1.0).clamp_(-1.0, 1.0)
+    return (moved - a4).view(g, two_n, b)
+
+
+def clip_per_agent_(grads: Sequence[torch.Tensor], max_norm: float) -> torch.Tensor:
+    """Scale each agent's gradient (over all its tensors) to norm ≤ ``max_norm``, in place.
+
+    Returns the (G,) norms before clipping (as ``clip_grad_norm_per_agent``).
+    """
+    g = grads[0].shape[0]
+    per = torch.stack([torch.linalg.vector_norm(t.reshape(g, -1), dim=1) for t in grads])
+    norms = torch.linalg.vector_norm(per, dim=0)
+    scale = (max_norm / (norms + 1e-6)).clamp_(max=1.0)
+    torch._foreach_mul_(list(grads), [scale.view(g, *([1] * (t.dim() - 1))) for t in grads])
+    return norms
+
+
+# ---------------------------------------------------------------------------------- a round
+
+
+@dataclass(frozen=True, slots=True)
+class RoundInputs:
+    """One minibatch, feature-major and scaled, as every group reads it.
+
+    xT, xnT (Dx, B): every agent's observation (then next observation) stacked in agent
+    order; aT (2N, B) the stored joint action; anT (2N, B) every agent's target action at
+    the next observation; rew (N, B); not_term (B,).
+    """
+
+    xT: torch.Tensor
+    xnT: torch.Tensor
+    aT: torch.Tensor
+    anT: torch.Tensor
+    rew: torch.Tensor
+    not_term: torch.Tensor
+
+
+class GroupNets:
+    """The tensors of G agents that share a layout: same observation width and critic view.
+
+    ``rows`` (first, stop) are the agents' global indices (contiguous), ``obs_rows`` their
+    rows in xT; ``eps`` (G, N) the adversarial step sizes, or None when no agent of the group
+    perturbs; N agents in the game. Networks are lists in :data:`Net` order.
+    """
+
+    def __init__(
+        self,
+        view: str,
+        rows: tuple[int, int],
+        obs_rows: tuple[int, int],
+        obs_dim: int,
+        actor: list[torch.Tensor],
+        critic: list[torch.Tensor],
+        actor_target: list[torch.Tensor],
+        critic_target: list[torch.Tensor],
+        eps: torch.Tensor | None,
+        num_agents: int,
+    ) -> None:
+        self.view, self.rows, self.obs_rows, self.obs_dim = view, rows, obs_rows, obs_dim
+        self.actor, self.critic = actor, critic
+        self.actor_target, self.critic_target = actor_target, critic_target
+        self.eps = eps
+        self.size = rows[1] - rows[0]
+        self.two_n = 2 * num_agents
+        dev = actor[0].device
+        self.idx = torch.arange(rows[0], rows[1], device=dev)
+        self.arange = torch.arange(self.size, device=dev)
+
+    def obs(self, xT: torch.Tensor) -> torch.Tensor:
+        """(G, D, B) the group's observations out of an (Dx, B) stack (a view)."""
+        o0, o1 = self.obs_rows
+        return xT[o0:o1].view(self.size, self.obs_dim, -1)
+
+    def own(self, aT: torch.Tensor) -> torch.Tensor:
+        """(G, 2, B) each agent's own action out of a joint (2N, B) action (a view)."""
+        return aT[2 * self.rows[0] : 2 * self.rows[1]].view(self.size, 2, -1)
+
+    def act_target(self, xnT: torch.Tensor) -> torch.Tensor:
+        """(G, 2, B) target actions μ'_k(s'_k)."""
+        return torch.tanh(forward(self.actor_target, self.obs(xnT))[1])
+
+    def critic_in(self, xT: torch.Tensor, aT: torch.Tensor) -> torch.Tensor:
+        """What the critics read at (x, a): z = [x; a] (Dz, B) shared (joint view), or each
+        agent's [s_k; a_k] (G, D + 2, B) (local view)."""
+        if self.view == "joint":
+            return torch.cat([xT, aT], dim=0)
+        return torch.cat([self.obs(xT), self.own(aT)], dim=1)
+
+    def action_weights(self, net: Net) -> torch.Tensor:
+        """(G, H, 2N) the first-layer columns that read the joint action (joint view)."""
+        return net[0][:, :, net[0].shape[2] - self.two_n :]
+
+    def own_weights(self, net: Net) -> torch.Tensor:
+        """(G, H, 2) the first-layer columns that read each critic's own action."""
+        w = net[0]
+        if self.view == "joint":
+            wa = self.action_weights(net)
+            return wa.reshape(self.size, w.shape[1], -1, 2)[self.arange, :, self.idx]
+        return w[:, :, self.obs_dim :]
+
+    # ------------------------------------------------------------------ the two losses
+    def critic_grads(
+        self, inp: RoundInputs, gamma: float
+    ) -> tuple[torch.Tensor, list[torch.Tensor]]:
+        """(G,) mean squared TD errors (Eq 14 / 27) and the critics' gradients."""
+        ct = self.critic_target
+        zn = self.critic_in(inp.xnT, inp.anT)
+        pre = first_layer(ct, zn)
+        if self.eps is not None and self.view == "joint":  # Eq 28: a* for the target
+            wa = self.action_weights(ct)
+            d1 = value_grad(ct, tail(ct, pre, keep=True)[0], pre.shape[2])
+            delta = adversarial_delta(torch.bmm(wa.transpose(1, 2), d1), inp.anT, self.eps)
+            pre = torch.baddbmm(pre, wa, delta)
+        q_next = tail(ct, pre)[1][:, 0]  # (G, B)
+        r0, r1 = self.rows
+        y = torch.addcmul(inp.rew[r0:r1], inp.not_term.unsqueeze(0), q_next, value=gamma)
+        z = self.critic_in(inp.xT, inp.aT)
+        hs, q = forward(self.critic, z)
+        diff = q[:, 0] - y
+        loss = diff.square().mean(dim=1)
+        grads, _ = backward(self.critic, z, hs, (diff * (2.0 / diff.shape[1])).unsqueeze(1))
+        assert grads is not None
+        return loss, grads
+
+    def actor_grads(
+        self, inp: RoundInputs, action_reg: float
+    ) -> tuple[torch.Tensor, list[torch.Tensor]]:
+        """(G,) actor losses −Q_k(x, a | a_k = μ_k(s_k)) + reg·mean(pre²) and their gradients.
+
+        With ``eps`` the other agents' stored actions are first moved down ∇_a Q_k at that
+        joint action (Algorithm 2 line 15); the moved actions are constants for the gradient.
+        """
+        c = self.critic
+        s = self.obs(inp.xT)
+        hs_a, pre_mu = forward(self.actor, s)
+        mu = torch.tanh(pre_mu)  # (G, 2, B)
+        w_own = self.own_weights(c)
+        b = s.shape[2]
+        if self.view == "joint":
+            pre = first_layer(c, torch.cat([inp.xT, inp.aT], dim=0))
+            pre = torch.baddbmm(pre, w_own, mu - self.own(inp.aT))
+            if self.eps is not None:
+                wa = self.action_weights(c)
+                d1 = value_grad(c, tail(c, pre, keep=True)[0], b)
+                delta = adversarial_delta(torch.bmm(wa.transpose(1, 2), d1), inp.aT, self.eps)
+                pre = torch.baddbmm(pre, wa, delta)
+        else:
+            pre = first_layer(c, torch.cat([s, mu], dim=1))
+        hs, q = tail(c, pre)
+        loss = -q[:, 0].mean(dim=1) + action_reg * pre_mu.square().mean(dim=(1, 2))
+        dq = torch.full_like(q, -1.0 / b)
+        d1 = backward(c, None, hs, dq)[1]
+        dmu = torch.bmm(w_own.transpose(1, 2), d1)
+        dpre = torch.addcmul(pre_mu * (action_reg / b), dmu, 1.0 - mu * mu)
+        grads, _ = backward(self.actor, s, hs_a, dpre)
+        assert grads is not None
+        return loss, grads
