@@ -51,7 +51,10 @@ Fairness rules:
   and pursuit env-pool variables, set before torch is imported); it is checked after set-up.
   Denormal floats are flushed to zero for every contender (``torch.set_flush_denormal``, a
   process-wide switch), as pursuit's ``Trainer.run_loop`` does while it trains;
-  ``--no-flush-denormal`` measures everyone without it.
+  ``--no-flush-denormal`` measures everyone without it. Likewise glibc's allocator keeps freed
+  memory for every contender (``pursuit.allocator.retain_freed_memory``, which a pursuit
+  ``Learner`` applies to its process: without it a round page-faults its working set back in,
+  about 3,000 faults); ``--no-malloc-tuning`` measures everyone with glibc's defaults.
 * Contenders are interleaved: each repetition runs every contender once (2 rounds each by
   default), in an order rotated from one repetition to the next; the end-to-end repetitions of
   pursuit run inside BenchMARL's ``on_batch_collected`` callback, off BenchMARL's clock, between
@@ -651,8 +654,16 @@ def main(argv: list[str] | None = None) -> int:
         help="leave denormal floats unflushed (default: flushed for every contender, as "
         "pursuit's Trainer.run_loop does while it trains)",
     )
+    ap.add_argument(
+        "--no-malloc-tuning",
+        action="store_true",
+        help="leave glibc's allocator at its defaults (default: freed memory kept for every "
+        "contender, as a pursuit Learner does)",
+    )
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT, help="JSON output path")
     args = ap.parse_args(argv)
+    if args.no_malloc_tuning:  # before pursuit is imported; read by retain_freed_memory
+        os.environ["PURSUIT_MALLOC_TUNING"] = "0"
     mode_name = "quick" if args.quick else "default"
     mode = MODES[mode_name]
     set_threads_env(args.threads)
@@ -677,6 +688,9 @@ def main(argv: list[str] | None = None) -> int:
     # so every contender here runs under the same one.
     flush = not args.no_flush_denormal
     torch.set_flush_denormal(flush)
+    from pursuit.allocator import retain_freed_memory
+
+    malloc_tuned = retain_freed_memory()  # process-wide, so for every contender
 
     bm: Any = None
     bm_reason: str | None = "--skip-benchmarl"
@@ -923,7 +937,9 @@ def main(argv: list[str] | None = None) -> int:
         f"\nthreads: torch.set_num_threads({args.threads}) for every contender, all in this one "
         f"process (checked after set-up: {threads_now}); OMP/MKL/OpenBLAS/Numba/pursuit-env "
         f"threads {args.threads}; denormals {'flushed' if flush else 'not flushed'} for all"
-        f" (torch.set_flush_denormal, as Trainer.run_loop). Load average {load_start} at start, "
+        f" (torch.set_flush_denormal, as Trainer.run_loop); glibc allocator "
+        f"{'keeps freed memory' if malloc_tuned else 'at its defaults'} for all "
+        f"(pursuit.allocator). Load average {load_start} at start, "
         f"{loadavg()} at end; "
         f"{reps_done} update-round repetitions of {k} rounds; phases "
         + ", ".join(f"{kk} {v:.0f} s" for kk, v in phase_s.items())
@@ -1020,6 +1036,7 @@ def main(argv: list[str] | None = None) -> int:
         "config": {
             "threads": args.threads,
             "flush_denormal": flush,
+            "malloc_tuned": malloc_tuned,
             "num_envs": NUM_ENVS,
             "batch": BATCH,
             "hidden": list(HIDDEN),

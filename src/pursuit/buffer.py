@@ -77,16 +77,30 @@ class ReplayBuffer:
                 "use a smaller buffer_size"
             )
         c = self.capacity
-        self.data: dict[str, np.ndarray] = {}
+        # One float32 record per transition, so that sampling a row is one random memory
+        # access (then a prefetched stream) rather than one per array. ``data`` holds views.
+        shapes: dict[str, tuple[int, ...]] = {}
         for team, (n, d) in self.team_shapes.items():
-            self.data[f"obs_{team}"] = np.zeros((c, n, d), np.float32)
-            self.data[f"next_obs_{team}"] = np.zeros((c, n, d), np.float32)
-        self.data["act"] = np.zeros((c, num_agents, 2), np.float32)
-        self.data["rew"] = np.zeros((c, num_agents), np.float32)
+            shapes[f"obs_{team}"] = (n, d)
+            shapes[f"next_obs_{team}"] = (n, d)
+        shapes["act"] = (num_agents, 2)
+        shapes["rew"] = (num_agents,)
+        self._fields: list[tuple[str, int, int, tuple[int, ...]]] = []
+        width = 0
+        for k, shp in shapes.items():
+            w = int(np.prod(shp))
+            self._fields.append((k, width, w, shp))
+            width += w
+        self._records = np.zeros((c, width), np.float32)
+        self.data: dict[str, np.ndarray] = self._views(self._records)
         self.data["term"] = np.zeros(c, np.bool_)
         self.ptr = 0
         self.size = 0
         self.rng = np.random.default_rng(seed)
+
+    def _views(self, rows: np.ndarray) -> dict[str, np.ndarray]:
+        m = rows.shape[0]
+        return {k: rows[:, o : o + w].reshape(m, *shp) for k, o, w, shp in self._fields}
 
     @staticmethod
     def estimate_bytes(
@@ -130,7 +144,9 @@ class ReplayBuffer:
     def sample(self, batch_size: int) -> dict[str, np.ndarray]:
         """A uniform minibatch (with replacement) as a dict of (B, …) arrays."""
         idx = self.rng.integers(0, self.size, size=batch_size)
-        return {k: v[idx] for k, v in self.data.items()}
+        out = {k: np.ascontiguousarray(v) for k, v in self._views(self._records[idx]).items()}
+        out["term"] = self.data["term"][idx]
+        return out
 
     # checkpointing ---------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:

@@ -31,7 +31,7 @@ Net = Sequence[torch.Tensor]
 
 def _affine(w: torch.Tensor, b: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
     """W x + b, (G, out, B), for W (G, out, in), b (G, out), x (G, in, B)."""
-    return torch.bmm(w, x).add_(b.unsqueeze(2))
+    return torch.baddbmm(b.unsqueeze(2), w, x)
 
 
 def first_layer(net: Net, x: torch.Tensor) -> torch.Tensor:
@@ -39,7 +39,7 @@ def first_layer(net: Net, x: torch.Tensor) -> torch.Tensor:
     w, b = net[0], net[1]
     if x.dim() == 2:  # one input for all G agents: a single matmul
         g, out, d_in = w.shape
-        return torch.mm(w.reshape(g * out, d_in), x).view(g, out, -1).add_(b.unsqueeze(2))
+        return torch.addmm(b.reshape(g * out, 1), w.reshape(g * out, d_in), x).view(g, out, -1)
     return _affine(w, b, x)
 
 
@@ -144,11 +144,13 @@ def clip_per_agent_(grads: Sequence[torch.Tensor], max_norm: float) -> torch.Ten
 class RoundInputs:
     """One minibatch, feature-major and scaled, as every group reads it.
 
-    xT, xnT (Dx, B): every agent's observation (then next observation) stacked in agent
-    order; aT (2N, B) the stored joint action; anT (2N, B) every agent's target action at
-    the next observation; rew (N, B); not_term (B,).
+    zT (Dx + 2N, B): every agent's observation stacked in agent order, then the stored joint
+    action — what joint critics read; xT (Dx, B) and aT (2N, B) are views of its two parts.
+    xnT (Dx, B) the next observations; anT (2N, B) every agent's target action at them;
+    rew (N, B); not_term (B,).
     """
 
+    zT: torch.Tensor
     xT: torch.Tensor
     xnT: torch.Tensor
     aT: torch.Tensor
@@ -232,11 +234,11 @@ class GroupNets:
             wa = self.action_weights(ct)
             d1 = value_grad(ct, tail(ct, pre, keep=True)[0], pre.shape[2])
             delta = adversarial_delta(torch.bmm(wa.transpose(1, 2), d1), inp.anT, self.eps)
-            pre = torch.baddbmm(pre, wa, delta)
+            pre.baddbmm_(wa, delta)
         q_next = tail(ct, pre)[1][:, 0]  # (G, B)
         r0, r1 = self.rows
         y = torch.addcmul(inp.rew[r0:r1], inp.not_term.unsqueeze(0), q_next, value=gamma)
-        z = self.critic_in(inp.xT, inp.aT)
+        z = inp.zT if self.view == "joint" else self.critic_in(inp.xT, inp.aT)
         hs, q = forward(self.critic, z)
         diff = q[:, 0] - y
         loss = diff.square().mean(dim=1)
@@ -259,13 +261,12 @@ class GroupNets:
         w_own = self.own_weights(c)
         b = s.shape[2]
         if self.view == "joint":
-            pre = first_layer(c, torch.cat([inp.xT, inp.aT], dim=0))
-            pre = torch.baddbmm(pre, w_own, mu - self.own(inp.aT))
+            pre = first_layer(c, inp.zT).baddbmm_(w_own, mu - self.own(inp.aT))
             if self.eps is not None:
                 wa = self.action_weights(c)
                 d1 = value_grad(c, tail(c, pre, keep=True)[0], b)
                 delta = adversarial_delta(torch.bmm(wa.transpose(1, 2), d1), inp.aT, self.eps)
-                pre = torch.baddbmm(pre, wa, delta)
+                pre.baddbmm_(wa, delta)
         else:
             pre = first_layer(c, torch.cat([s, mu], dim=1))
         hs, q = tail(c, pre)

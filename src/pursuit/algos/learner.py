@@ -187,7 +187,11 @@ class Learner:
                 self.teams[t] = team
             else:
                 self.scripted[t] = make_scripted(player, t, cfg, rng=self.scripted_rng)
-        self.x_scale = torch.cat([self.scale[t].repeat(self.n[t]) for t in TEAMS])
+        # What a joint critic's input is multiplied by: observation scales, then 1 for actions.
+        self.z_scale = torch.cat(
+            [self.scale[t].repeat(self.n[t]) for t in TEAMS]
+            + [torch.ones(2 * sum(self.n.values()), device=self.device)]
+        )
         self.groups = self._make_groups(dims)
         self.group_of = {t: g for g in self.groups for t in g.teams}
         # Each team's (actor, critic) optimisers: those of its group.
@@ -284,14 +288,18 @@ class Learner:
         dev = self.device
         b = batch["act"].shape[0]
 
-        def stack(prefix: str) -> torch.Tensor:
-            x = torch.cat(
-                [torch.as_tensor(batch[f"{prefix}{t}"], device=dev).reshape(b, -1) for t in TEAMS],
-                dim=1,
+        def stacked(parts: list[str], scale: torch.Tensor) -> torch.Tensor:
+            """The batch's arrays side by side, scaled, transposed: (width, B)."""
+            raw = torch.cat(
+                [torch.as_tensor(batch[k], device=dev).reshape(b, -1) for k in parts], dim=1
             )
-            return (x * self.x_scale).t().contiguous()
+            out = torch.empty(raw.shape[1], b, device=dev)
+            return torch.mul(raw.t(), scale.unsqueeze(1), out=out)
 
-        xT, xnT = stack("obs_"), stack("next_obs_")
+        obs = [f"obs_{t}" for t in TEAMS]
+        zT = stacked([*obs, "act"], self.z_scale)
+        dx = zT.shape[0] - 2 * sum(self.n.values())
+        xnT = stacked([f"next_{k}" for k in obs], self.z_scale[:dx])
         pieces: list[torch.Tensor] = []
         done: set[int] = set()
         for t in TEAMS:
@@ -306,9 +314,10 @@ class Learner:
                     torch.as_tensor(a, dtype=torch.float32, device=dev).reshape(b, -1).t()
                 )
         return RoundInputs(
-            xT=xT,
+            zT=zT,
+            xT=zT[:dx],
+            aT=zT[dx:],
             xnT=xnT,
-            aT=torch.as_tensor(batch["act"], device=dev).reshape(b, -1).t().contiguous(),
             anT=torch.cat(pieces, dim=0) if len(pieces) > 1 else pieces[0],
             rew=torch.as_tensor(batch["rew"], device=dev).t(),
             not_term=1.0 - torch.as_tensor(batch["term"], device=dev).float(),
