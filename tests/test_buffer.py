@@ -35,7 +35,10 @@ def test_sampled_rows_are_whole_transitions() -> None:
         v = s[k].reshape(400, -1)
         np.testing.assert_array_equal(v, np.broadcast_to((ids + off)[:, None], v.shape))
     np.testing.assert_array_equal(s["term"], ids.astype(int) % 3 == 0)
-    assert all(v.flags["C_CONTIGUOUS"] for v in s.values())
+    obs = np.concatenate([s["obs_pursuer"].reshape(400, -1), s["obs_evader"].reshape(400, -1)], 1)
+    np.testing.assert_array_equal(s["joint"], np.concatenate([obs, s["act"].reshape(400, -1)], 1))
+    nxt = [s[f"next_obs_{t}"].reshape(400, -1) for t in SHAPES]
+    np.testing.assert_array_equal(s["joint_next_obs"], np.concatenate(nxt, 1))
     assert s["next_obs_evader"].shape == (400, 2, 4) and s["term"].dtype == np.bool_
 
 

@@ -79,11 +79,14 @@ class ReplayBuffer:
         c = self.capacity
         # One float32 record per transition, so that sampling a row is one random memory
         # access (then a prefetched stream) rather than one per array. ``data`` holds views.
+        # Laid out [obs of every team | act | next_obs of every team | rew], so that
+        # ``sample`` can also hand out the joint (observation, action) block as one view.
         shapes: dict[str, tuple[int, ...]] = {}
         for team, (n, d) in self.team_shapes.items():
             shapes[f"obs_{team}"] = (n, d)
-            shapes[f"next_obs_{team}"] = (n, d)
         shapes["act"] = (num_agents, 2)
+        for team, (n, d) in self.team_shapes.items():
+            shapes[f"next_obs_{team}"] = (n, d)
         shapes["rew"] = (num_agents,)
         self._fields: list[tuple[str, int, int, tuple[int, ...]]] = []
         width = 0
@@ -92,6 +95,8 @@ class ReplayBuffer:
             self._fields.append((k, width, w, shp))
             width += w
         self._records = np.zeros((c, width), np.float32)
+        self._dx = sum(n * d for n, d in self.team_shapes.values())
+        self._dz = self._dx + 2 * num_agents
         self.data: dict[str, np.ndarray] = self._views(self._records)
         self.data["term"] = np.zeros(c, np.bool_)
         self.ptr = 0
@@ -142,10 +147,15 @@ class ReplayBuffer:
         self.size = int(min(self.size + e, self.capacity))
 
     def sample(self, batch_size: int) -> dict[str, np.ndarray]:
-        """A uniform minibatch (with replacement) as a dict of (B, …) arrays."""
+        """A uniform minibatch (with replacement) as a dict of (B, …) arrays (views of one
+        gathered block), plus ``joint`` (B, Dx + 2N): every team's observations in
+        ``team_shapes`` order, then the joint action; and ``joint_next_obs`` (B, Dx)."""
         idx = self.rng.integers(0, self.size, size=batch_size)
-        out = {k: np.ascontiguousarray(v) for k, v in self._views(self._records[idx]).items()}
+        rows = self._records[idx]
+        out = self._views(rows)
         out["term"] = self.data["term"][idx]
+        out["joint"] = rows[:, : self._dz]
+        out["joint_next_obs"] = rows[:, self._dz : self._dz + self._dx]
         return out
 
     # checkpointing ---------------------------------------------------------------

@@ -155,3 +155,30 @@ def test_state_dict_round_trip_continues_identically() -> None:
     for t in a.teams:
         for pa, pb in zip(a.teams[t].parameters(), b.teams[t].parameters()):
             assert torch.equal(pa, pb)
+
+
+def test_round_inputs_from_the_buffer_blocks_equal_the_per_team_arrays() -> None:
+    from pursuit.buffer import ReplayBuffer
+
+    lrn = _learner("a2maddpg", "random")
+    cfg = lrn.run.scenario
+    shapes = {
+        "pursuer": (cfg.num_pursuers, cfg.pursuer_obs_dim),
+        "evader": (cfg.num_evaders, cfg.evader_obs_dim),
+    }
+    buf = ReplayBuffer(64, shapes, cfg.num_agents, seed=0)
+    t = _batch(lrn, 5, b=64)
+    buf.add(
+        {k: t[f"obs_{k}"] for k in shapes},
+        t["act"],
+        t["rew"],
+        {k: t[f"next_obs_{k}"] for k in shapes},
+        t["term"],
+    )
+    batch = buf.sample(32)
+    assert "joint" in batch
+    twin = copy.deepcopy(lrn)  # the random evader draws from the learner's generator
+    fast = lrn.round_inputs(batch)
+    slow = twin.round_inputs({k: v for k, v in batch.items() if not k.startswith("joint")})
+    for name in ("zT", "xT", "aT", "xnT", "anT", "rew", "not_term"):
+        assert torch.equal(getattr(fast, name), getattr(slow, name)), name

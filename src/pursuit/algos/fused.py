@@ -26,21 +26,30 @@ from dataclasses import dataclass
 
 import torch
 
-Net = Sequence[torch.Tensor]
+
+class Layers(list[torch.Tensor]):
+    """A network's tensors ``[W_1, b_1, …, W_L, b_L]`` (a list, as optimisers take it) and
+    the views the round reads, made once: the tensors are only ever updated in place."""
+
+    def __init__(self, tensors: Sequence[torch.Tensor]) -> None:
+        super().__init__(tensors)
+        self.w: list[torch.Tensor] = list(tensors[0::2])
+        self.w_t = [w.transpose(1, 2) for w in self.w]
+        self.b_col = [b.unsqueeze(2) for b in tensors[1::2]]
+        g, out, d_in = self.w[0].shape
+        self.w0_2d = self.w[0].view(g * out, d_in)  # every agent's first layer, stacked
+        self.b0_2d = tensors[1].view(g * out, 1)
 
 
-def _affine(w: torch.Tensor, b: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
-    """W x + b, (G, out, B), for W (G, out, in), b (G, out), x (G, in, B)."""
-    return torch.baddbmm(b.unsqueeze(2), w, x)
+Net = Layers
 
 
 def first_layer(net: Net, x: torch.Tensor) -> torch.Tensor:
     """Pre-activation of layer 1: x (G, in, B) per agent, or (in, B) shared by all agents."""
-    w, b = net[0], net[1]
     if x.dim() == 2:  # one input for all G agents: a single matmul
-        g, out, d_in = w.shape
-        return torch.addmm(b.reshape(g * out, 1), w.reshape(g * out, d_in), x).view(g, out, -1)
-    return _affine(w, b, x)
+        g, out, _ = net.w[0].shape
+        return torch.addmm(net.b0_2d, net.w0_2d, x).view(g, out, -1)
+    return torch.baddbmm(net.b_col[0], net.w[0], x)
 
 
 def tail(
@@ -53,9 +62,10 @@ def tail(
     before any output nonlinearity.
     """
     hs = [torch.relu(pre1) if keep else pre1.relu_()]
-    for i in range(2, len(net), 2):
-        y = _affine(net[i], net[i + 1], hs[-1])
-        if i + 2 < len(net):
+    last = len(net.w) - 1
+    for i in range(1, last + 1):
+        y = torch.baddbmm(net.b_col[i], net.w[i], hs[-1])
+        if i < last:
             hs.append(y.relu_())
     return hs, y
 
@@ -77,20 +87,24 @@ def backward(
     in ``net``'s order. With ``x=None`` only the input side is computed (a critic being
     differentiated for an actor). Also returns dL/d(pre-activation of layer 1) (G, H, B).
     """
-    n_layers = len(net) // 2
     grads: list[torch.Tensor] = [dy] * len(net)
     d = dy
-    for layer in reversed(range(n_layers)):
+    for layer in reversed(range(len(net.w))):
         inp = hs[layer - 1] if layer else x
         if x is not None and inp is not None:
             grads[2 * layer + 1] = d.sum(2)
             if inp.dim() == 2:  # a shared input: one matmul for every agent's weights
                 g, out, _ = d.shape
                 grads[2 * layer] = torch.mm(d.reshape(g * out, -1), inp.t()).view(g, out, -1)
+            elif inp.shape[1] < d.shape[1]:  # a narrow input (observations): MKL is ~1.7x
+                # faster at (in, B) x (B, out) than at (out, B) x (B, in) here
+                grads[2 * layer] = torch.bmm(inp, d.transpose(1, 2)).transpose(1, 2).contiguous()
             else:
                 grads[2 * layer] = torch.bmm(d, inp.transpose(1, 2))
         if layer:
-            back = torch.bmm(net[2 * layer].transpose(1, 2), d)
+            w_t = net.w_t[layer]
+            # W^T d; from a single output (a critic's Q) an outer product, cheaper as a product
+            back = w_t * d if w_t.shape[2] == 1 else torch.bmm(w_t, d)
             # the ReLU's backward, in place (h > 0 exactly where its input was)
             d = torch.ops.aten.threshold_backward.grad_input(
                 back, hs[layer - 1], 0.0, grad_input=back
@@ -173,16 +187,16 @@ class GroupNets:
         rows: tuple[int, int],
         obs_rows: tuple[int, int],
         obs_dim: int,
-        actor: list[torch.Tensor],
-        critic: list[torch.Tensor],
-        actor_target: list[torch.Tensor],
-        critic_target: list[torch.Tensor],
+        actor: Sequence[torch.Tensor],
+        critic: Sequence[torch.Tensor],
+        actor_target: Sequence[torch.Tensor],
+        critic_target: Sequence[torch.Tensor],
         eps: torch.Tensor | None,
         num_agents: int,
     ) -> None:
         self.view, self.rows, self.obs_rows, self.obs_dim = view, rows, obs_rows, obs_dim
-        self.actor, self.critic = actor, critic
-        self.actor_target, self.critic_target = actor_target, critic_target
+        self.actor, self.critic = Layers(actor), Layers(critic)
+        self.actor_target, self.critic_target = Layers(actor_target), Layers(critic_target)
         self.eps = eps
         self.size = rows[1] - rows[0]
         self.two_n = 2 * num_agents

@@ -290,16 +290,18 @@ class Learner:
 
         def stacked(parts: list[str], scale: torch.Tensor) -> torch.Tensor:
             """The batch's arrays side by side, scaled, transposed: (width, B)."""
-            raw = torch.cat(
-                [torch.as_tensor(batch[k], device=dev).reshape(b, -1) for k in parts], dim=1
-            )
+            blocks = [torch.as_tensor(batch[k], device=dev).reshape(b, -1) for k in parts]
+            raw = torch.cat(blocks, dim=1) if len(blocks) > 1 else blocks[0]
             out = torch.empty(raw.shape[1], b, device=dev)
             return torch.mul(raw.t(), scale.unsqueeze(1), out=out)
 
         obs = [f"obs_{t}" for t in TEAMS]
-        zT = stacked([*obs, "act"], self.z_scale)
-        dx = zT.shape[0] - 2 * sum(self.n.values())
-        xnT = stacked([f"next_{k}" for k in obs], self.z_scale[:dx])
+        dz = self.z_scale.shape[0]
+        dx = dz - 2 * sum(self.n.values())
+        # ReplayBuffer.sample hands these blocks out whole (teams in TEAMS order).
+        fast = "joint" in batch and batch["joint"].shape[1] == dz
+        zT = stacked(["joint"] if fast else [*obs, "act"], self.z_scale)
+        xnT = stacked(["joint_next_obs"] if fast else [f"next_{k}" for k in obs], self.z_scale[:dx])
         pieces: list[torch.Tensor] = []
         done: set[int] = set()
         for t in TEAMS:
