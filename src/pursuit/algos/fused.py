@@ -132,7 +132,10 @@ def adversarial_delta(
     g, two_n, b = grad_a.shape
     n = two_n // 2
     g4 = grad_a.view(g, n, 2, b)
-    unit = g4 / torch.linalg.vector_norm(g4, dim=2, keepdim=True).clamp_min(1e-12)
+    # ‖g_j‖ as an elementwise hypot: a norm over this middle axis of size 2 is a slow
+    # reduction in torch (~100x the elementwise cost)
+    norm = torch.hypot(g4[:, :, 0], g4[:, :, 1]).clamp_min_(1e-12)
+    unit = g4 / norm.unsqueeze(2)
     a4 = actions.reshape(-1, n, 2, b)
     moved = torch.addcmul(a4, eps.view(g, n, 1, 1), unit, value=-1.0).clamp_(-1.0, 1.0)
     return (moved - a4).view(g, two_n, b)
