@@ -634,7 +634,11 @@ def test_every_generated_config_is_refused_or_runs_finite(data: dict[str, Any]) 
     for _ in range(200):
         act = learner.act(obs, explore=True)
         assert _finite(act) and np.abs(act).max() <= 1.0
-        out = env.step(act)
+        try:
+            out = env.step(act)
+        except SpawnError:  # a tight geometry can fail a later auto-reset: exit 2, said so
+            event("refused at an auto-reset: SpawnError")
+            return
         assert _finite(out.reward, *out.obs.values(), *out.next_obs.values()), (
             "non-finite env output"
         )
