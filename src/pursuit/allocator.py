@@ -18,9 +18,9 @@ import os
 import sys
 
 #: Allocations below this size come from the heap (glibc's default is 128 KiB, adaptive).
-MMAP_THRESHOLD = 64 << 20
+MMAP_THRESHOLD = 4 << 20
 #: Freed memory at the heap top is returned to the OS only beyond this much.
-TRIM_THRESHOLD = 256 << 20
+TRIM_THRESHOLD = 64 << 20
 _M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
 _done: bool | None = None
 
