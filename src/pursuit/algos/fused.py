@@ -4,7 +4,7 @@
 same round (critic step, actor step, soft updates; Eq 13–16 and, for A2-MADDPG, Eq 28–32)
 with the backward passes written out, because on a CPU the cost of a round at the paper's
 sizes is mostly per-op overhead and allocation, not arithmetic. Written out, a round is
-about 120 tensor ops for all agents of both teams, against about 640 for autograd over
+about 200 tensor ops for all agents of both teams, against about 640 for autograd over
 per-team modules; ``tests/algos/test_fused.py`` holds it to the autograd reference
 (:mod:`pursuit.algos.reference`) for every algorithm, view and team mix.
 
@@ -139,19 +139,6 @@ def adversarial_delta(
     a4 = actions.reshape(-1, n, 2, b)
     moved = torch.addcmul(a4, eps.view(g, n, 1, 1), unit, value=-1.0).clamp_(-1.0, 1.0)
     return (moved - a4).view(g, two_n, b)
-
-
-def clip_per_agent_(grads: Sequence[torch.Tensor], max_norm: float) -> torch.Tensor:
-    """Scale each agent's gradient (over all its tensors) to norm ≤ ``max_norm``, in place.
-
-    Returns the (G,) norms before clipping (as ``clip_grad_norm_per_agent``).
-    """
-    g = grads[0].shape[0]
-    per = torch.stack([torch.linalg.vector_norm(t.reshape(g, -1), dim=1) for t in grads])
-    norms = torch.linalg.vector_norm(per, dim=0)
-    scale = (max_norm / (norms + 1e-6)).clamp_(max=1.0)
-    torch._foreach_mul_(list(grads), [scale.view(g, *([1] * (t.dim() - 1))) for t in grads])
-    return norms
 
 
 # ---------------------------------------------------------------------------------- a round

@@ -20,8 +20,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from pursuit.algos.fused import GroupNets, RoundInputs, clip_per_agent_
-from pursuit.algos.networks import BatchedMLP
+from pursuit.algos.fused import GroupNets, RoundInputs
+from pursuit.algos.networks import BatchedMLP, clip_per_agent_
 from pursuit.algos.perturbations import perturbation_eps, state_attack
 from pursuit.algos.views import critic_input, critic_input_dim, with_own
 from pursuit.allocator import retain_freed_memory

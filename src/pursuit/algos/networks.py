@@ -72,15 +72,18 @@ def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
         torch._foreach_lerp_(t_params, s_params, tau)
 
 
-def clip_grad_norm_per_agent(params: Sequence[torch.Tensor], max_norm: float) -> torch.Tensor:
-    """Clip each agent's gradient to ``max_norm`` (openai/maddpg clips per network).
-
-    Every parameter has the agent axis first; returns the (N,) norms before clipping.
-    """
-    grads = [p.grad for p in params if p.grad is not None]
-    sq = torch.stack([g.reshape(g.shape[0], -1).pow(2).sum(1) for g in grads]).sum(0)
-    norms = sq.sqrt()
-    scale = (max_norm / (norms + 1e-6)).clamp(max=1.0)
-    for g in grads:
-        g.mul_(scale.view(-1, *([1] * (g.dim() - 1))))
+def clip_per_agent_(grads: Sequence[torch.Tensor], max_norm: float) -> torch.Tensor:
+    """Scale each agent's gradient (over all its tensors) to norm ≤ ``max_norm``, in place
+    (openai/maddpg clips per network). Every tensor has the agent axis first; returns the
+    (N,) norms before clipping."""
+    n = grads[0].shape[0]
+    per = torch.stack([torch.linalg.vector_norm(t.reshape(n, -1), dim=1) for t in grads])
+    norms = torch.linalg.vector_norm(per, dim=0)
+    scale = (max_norm / (norms + 1e-6)).clamp_(max=1.0)
+    torch._foreach_mul_(list(grads), [scale.view(n, *([1] * (t.dim() - 1))) for t in grads])
     return norms
+
+
+def clip_grad_norm_per_agent(params: Sequence[torch.Tensor], max_norm: float) -> torch.Tensor:
+    """:func:`clip_per_agent_` on the parameters' ``.grad``; returns the (N,) norms."""
+    return clip_per_agent_([p.grad for p in params if p.grad is not None], max_norm)

@@ -9,19 +9,15 @@ training.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 import torch
 
+from pursuit.algos.learner import TEAMS, Learner
 from pursuit.algos.losses import TeamBatch, actor_loss, critic_loss, critic_target
 from pursuit.algos.networks import clip_grad_norm_per_agent, soft_update
 from pursuit.errors import NumericalError
-
-if TYPE_CHECKING:
-    from pursuit.algos.learner import Learner
-
-TEAMS = ("pursuer", "evader")
 
 
 def batch_tensors(learner: Learner, batch: dict[str, np.ndarray]) -> dict[str, Any]:
