@@ -52,7 +52,7 @@ Fairness rules:
   Denormal floats are flushed to zero for every contender (``torch.set_flush_denormal``, a
   process-wide switch), as pursuit's ``Trainer.run_loop`` does while it trains;
   ``--no-flush-denormal`` measures everyone without it. Likewise glibc's allocator keeps freed
-  memory for every contender (``pursuit.allocator.retain_freed_memory``, which a pursuit
+  memory for every contender (``pursuit.training.allocator.retain_freed_memory``, which a pursuit
   ``Learner`` applies to its process: without it a round page-faults its working set back in,
   about 3,000 faults); ``--no-malloc-tuning`` measures everyone with glibc's defaults.
 * Contenders are interleaved: each repetition runs every contender once (2 rounds each by
@@ -199,7 +199,7 @@ def loadavg() -> float | None:
 
 
 def pursuit_run(pursuers: str, evaders: str, threads: int, seed: int = 0) -> Any:
-    from pursuit.runconfig import load_run
+    from pursuit.config.run import load_run
 
     return load_run(
         "paper",
@@ -233,7 +233,7 @@ class PursuitE2E:
     """A pursuit Trainer driven like ``Trainer.run_loop`` minus progress bar and checkpoints."""
 
     def __init__(self, algo: str, run_dir: Path, threads: int) -> None:
-        from pursuit.train import Trainer
+        from pursuit.training.train import Trainer
 
         self.run = pursuit_run(*PAIRS[algo], threads=threads)
         self.trainer = Trainer(self.run, run_dir, progress=False)
@@ -675,7 +675,7 @@ def main(argv: list[str] | None = None) -> int:
         import torch
 
         import pursuit
-        from pursuit.train import Trainer  # noqa: F401  (fail early if it is missing)
+        from pursuit.training.train import Trainer  # noqa: F401  (fail early if it is missing)
     except ImportError as exc:
         print(
             f"train_throughput: cannot import pursuit ({exc}); in the benchmark venv run "
@@ -688,7 +688,7 @@ def main(argv: list[str] | None = None) -> int:
     # so every contender here runs under the same one.
     flush = not args.no_flush_denormal
     torch.set_flush_denormal(flush)
-    from pursuit.allocator import retain_freed_memory
+    from pursuit.training.allocator import retain_freed_memory
 
     malloc_tuned = retain_freed_memory()  # process-wide, so for every contender
 
@@ -939,7 +939,7 @@ def main(argv: list[str] | None = None) -> int:
         f"threads {args.threads}; denormals {'flushed' if flush else 'not flushed'} for all"
         f" (torch.set_flush_denormal, as Trainer.run_loop); glibc allocator "
         f"{'keeps freed memory' if malloc_tuned else 'at its defaults'} for all "
-        f"(pursuit.allocator). Load average {load_start} at start, "
+        f"(pursuit.training.allocator). Load average {load_start} at start, "
         f"{loadavg()} at end; "
         f"{reps_done} update-round repetitions of {k} rounds; phases "
         + ", ".join(f"{kk} {v:.0f} s" for kk, v in phase_s.items())

@@ -62,14 +62,14 @@ def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from pursuit.demo import run_demo
+    from pursuit.experiments.demo import run_demo
 
     run_demo(Path(args.out), seed=args.seed, seeds=args.seeds, reproduction=not args.baselines_only)
     return 0
 
 
 def _cmd_rollout(args: argparse.Namespace) -> int:
-    from pursuit.render import render_scripted
+    from pursuit.policies.render import render_scripted
 
     render_scripted(
         scenario=args.scenario,
@@ -84,7 +84,7 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
 
 
 def _run_overrides(args: argparse.Namespace) -> dict[str, Any]:
-    """CLI flags → a nested override dict for :func:`pursuit.runconfig.load_run`."""
+    """CLI flags → a nested override dict for :func:`pursuit.config.run.load_run`."""
     ov = parse_overrides(args.set)
     for flag in ("pursuers", "evaders"):
         if getattr(args, flag) is not None:
@@ -101,8 +101,8 @@ def _run_overrides(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
-    from pursuit.runconfig import load_run
-    from pursuit.train import train
+    from pursuit.config.run import load_run
+    from pursuit.training.train import train
 
     run = load_run(args.preset, args.config, _run_overrides(args))
     resume: bool | str = {"no": False, "yes": True}.get(args.resume, "auto")
@@ -124,7 +124,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     import json
 
-    from pursuit.evaluate import evaluate
+    from pursuit.policies.evaluate import evaluate
 
     res = evaluate(
         args.pursuers_from,
@@ -159,7 +159,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 def _cmd_render(args: argparse.Namespace) -> int:
-    from pursuit.render import render_players
+    from pursuit.policies.render import render_players
 
     render_players(
         args.pursuers_from,

@@ -1,10 +1,10 @@
-"""Exceptions users can meet, and the CLI's documented exit codes."""
+"""Every exception a user can meet, and the CLI's documented exit codes.
+
+This module imports nothing of pursuit, so that every layer (the environment included) can
+raise these without importing the layers above it.
+"""
 
 from __future__ import annotations
-
-from pursuit.config import ConfigError
-from pursuit.env.core import SpawnError
-from pursuit.env.vector import ActionError
 
 EXIT_OK = 0
 EXIT_INTERNAL = 1  # a bug: please report it with the traceback (PURSUIT_DEBUG=1)
@@ -15,8 +15,25 @@ EXIT_PARTIAL = 5  # a sweep/reproduction finished, but some runs failed (rerun t
 EXIT_INTERRUPTED = 75  # stopped by SIGINT/SIGTERM after saving: resumable with --resume
 
 
+class ConfigError(ValueError):
+    """A configuration value is missing, unknown, of the wrong type or out of range."""
+
+    def __init__(self, path: str, message: str) -> None:
+        self.path = path
+        self.message = message
+        super().__init__(f"{path}: {message}" if path else message)
+
+
 class UsageError(ValueError):
     """Bad command-line input that is not a config field (paths, run folders, names)."""
+
+
+class SpawnError(RuntimeError):
+    """The scenario's geometry left no room to place an obstacle or an agent."""
+
+
+class ActionError(ValueError):
+    """Actions of the wrong shape, non-finite, or outside [-1, 1]."""
 
 
 class CheckpointError(RuntimeError):

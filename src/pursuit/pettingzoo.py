@@ -25,11 +25,11 @@ import numpy as np
 from pettingzoo import ParallelEnv
 
 from pursuit.config import ScenarioConfig, load_scenario
+from pursuit.env.metrics import episode_metrics, episode_record
 from pursuit.env.state import EnvState
+from pursuit.env.terminal import terminal_state
 from pursuit.env.vector import ActionError, VecEnv
 from pursuit.errors import UsageError
-from pursuit.metrics import episode_metrics
-from pursuit.render import GIF_FPS, episode_record, render_frame, terminal_state
 
 __all__ = ["PursuitParallelEnv", "parallel_env"]
 
@@ -44,7 +44,7 @@ class PursuitParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
     (inside an obstacle), ``unsafe`` (a teammate closer than dis_safe); pursuers also
     ``in_attack_range``, evaders ``captured_by`` (pursuers within attack range, c_j).
     At the episode's end every agent's info also holds ``episode``: the metrics of
-    SPEC §5 (:data:`pursuit.metrics.EPISODE_COLUMNS`; ``first_capture_step`` is None
+    SPEC §5 (:data:`pursuit.env.metrics.EPISODE_COLUMNS`; ``first_capture_step`` is None
     without a capture).
     """
 
@@ -52,7 +52,7 @@ class PursuitParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
         "render_modes": list(RENDER_MODES),
         "name": "pursuit_v0",
         "is_parallelizable": True,
-        "render_fps": GIF_FPS,
+        "render_fps": 10,  # the GIF rate of pursuit.policies.draw
     }
 
     def __init__(self, config: ScenarioConfig, render_mode: str | None = None) -> None:
@@ -205,6 +205,8 @@ class PursuitParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
             return None
         if self._shown is None:
             raise RuntimeError("render() before reset(): call reset() first")
+        from pursuit.policies.draw import render_frame  # matplotlib only when drawing
+
         return render_frame(self._shown, self.config)
 
     def close(self) -> None:

@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 import torch
 
+from pursuit.algos.autograd import ReferenceUpdate, batch_tensors, team_batch
 from pursuit.algos.learner import Learner
 from pursuit.algos.losses import actor_loss, critic_loss, critic_target
-from pursuit.algos.reference import ReferenceUpdate, batch_tensors, team_batch
-from pursuit.runconfig import load_run
+from pursuit.config.run import load_run
 
 PAIRS = [
     ("maddpg", "maddpg"),
@@ -158,7 +158,7 @@ def test_state_dict_round_trip_continues_identically() -> None:
 
 
 def test_round_inputs_from_the_buffer_blocks_equal_the_per_team_arrays() -> None:
-    from pursuit.buffer import ReplayBuffer
+    from pursuit.training.buffer import ReplayBuffer
 
     lrn = _learner("a2maddpg", "random")
     cfg = lrn.run.scenario

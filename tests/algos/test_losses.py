@@ -3,10 +3,10 @@
 import numpy as np
 import torch
 
+from pursuit.algos.autograd import batch_tensors, team_batch
 from pursuit.algos.learner import Learner
 from pursuit.algos.losses import critic_loss, critic_target
-from pursuit.algos.reference import batch_tensors, team_batch
-from pursuit.runconfig import load_run
+from pursuit.config.run import load_run
 
 
 def _mlp(net, k, x):

@@ -4,13 +4,13 @@ import numpy as np
 import pytest
 import torch
 
+from pursuit.algos.autograd import batch_tensors, team_batch
 from pursuit.algos.learner import Learner
 from pursuit.algos.losses import actor_loss, critic_target
 from pursuit.algos.networks import BatchedMLP
 from pursuit.algos.perturbations import adversarial_actions, perturbation_eps, state_attack
-from pursuit.algos.reference import batch_tensors, team_batch
 from pursuit.algos.views import joint_input, with_own
-from pursuit.runconfig import load_run
+from pursuit.config.run import load_run
 
 IDX = torch.tensor([0, 1, 2])  # a team of 3 pursuers among 4 agents
 TEAM_OF = torch.tensor([0, 0, 0, 1])

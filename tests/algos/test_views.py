@@ -6,7 +6,7 @@ import torch
 
 from pursuit.algos.learner import Learner
 from pursuit.algos.views import critic_input_dim, joint_input, local_input, with_own
-from pursuit.runconfig import load_run
+from pursuit.config.run import load_run
 
 
 @pytest.mark.parametrize(

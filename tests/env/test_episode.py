@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from pursuit.config import load_scenario
+from pursuit.env.metrics import episode_metrics
 from pursuit.env.vector import make_vec_env
-from pursuit.metrics import episode_metrics
 
 X = [0.3, 0.9, 1.8, 2.8, 3.8, 4.8, 5.8, 6.8, 7.8, 8.8]
 D = [abs(2.5 - x) for x in X]

@@ -52,8 +52,8 @@ def test_reproduce_all_smoke_end_to_end_and_resume(tmp_path: Path) -> None:
 def test_paired_evaluation_uses_identical_starts(monkeypatch) -> None:
     from pursuit.config import load_scenario
     from pursuit.env.vector import VecEnv
-    from pursuit.evaluate import play
-    from pursuit.scripted import make_scripted
+    from pursuit.policies.evaluate import play
+    from pursuit.policies.scripted import make_scripted
 
     starts = []
     real_reset = VecEnv.reset

@@ -8,11 +8,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from pursuit.env.metrics import EPISODE_COLUMNS
 from pursuit.experiments import paper, tables
 from pursuit.experiments.grid import exp_pairs, run_name
 from pursuit.experiments.report import build_report
 from pursuit.experiments.stats import bootstrap_ci, fmt_ci
-from pursuit.metrics import EPISODE_COLUMNS
 
 
 def test_bootstrap_on_a_hand_example() -> None:
@@ -113,10 +113,11 @@ def test_ordering_sentence_says_when_we_differ(tmp_path: Path) -> None:
 def test_report_is_a_pure_function_of_the_folders(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    import pursuit.train
+    import pursuit.training.train
 
     _make_reproduction(tmp_path)
-    monkeypatch.setattr(pursuit.train, "train", lambda *a, **k: pytest.fail("report trained"))
+    fail = lambda *a, **k: pytest.fail("report trained")  # noqa: E731
+    monkeypatch.setattr(pursuit.training.train, "train", fail)
     report = build_report(tmp_path)
     text = report.read_text()
     for name in (

@@ -12,8 +12,8 @@ sys.path.insert(0, str(Path(__file__).parent))  # reliability_helpers, next to t
 
 from reliability_helpers import Children, run_config
 
-from pursuit import checkpoint
-from pursuit.train import train
+from pursuit.training import checkpoint
+from pursuit.training.train import train
 
 
 @pytest.fixture

@@ -18,8 +18,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from pursuit import checkpoint
-from pursuit.runconfig import RunConfig, load_run
+from pursuit.config.run import RunConfig, load_run
+from pursuit.training import checkpoint
 
 PY = sys.executable
 SMALL: dict[str, Any] = {

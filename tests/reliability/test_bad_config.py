@@ -20,13 +20,13 @@ from hypothesis import strategies as st
 from reliability_helpers import pursuit_cmd
 
 from pursuit.algos.learner import Learner
-from pursuit.buffer import ReplayBuffer
 from pursuit.cli import main
 from pursuit.config import ConfigError
+from pursuit.config.run import load_run
 from pursuit.env.core import SpawnError
 from pursuit.env.vector import VecEnv
 from pursuit.errors import EXIT_USAGE, NumericalError, UsageError
-from pursuit.runconfig import load_run
+from pursuit.training.buffer import ReplayBuffer
 
 # (id, TOML text, fragments stderr must hold: the key path, the value, the bound or the hint)
 TOML_CASES = [

@@ -29,10 +29,10 @@ from reliability_helpers import (
     train_argv,
 )
 
-from pursuit import checkpoint
 from pursuit.cli import main
 from pursuit.errors import EXIT_CHECKPOINT, CheckpointError
-from pursuit.train import train
+from pursuit.training import checkpoint
+from pursuit.training.train import train
 
 
 @pytest.fixture

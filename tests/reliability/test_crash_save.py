@@ -23,8 +23,8 @@ from reliability_helpers import (
     wait_for,
 )
 
-from pursuit import checkpoint
-from pursuit.train import train
+from pursuit.training import checkpoint
+from pursuit.training.train import train
 
 DELAY = 0.25  # seconds after each write (state.pt, buffer.pt, manifest) and after the rename
 EPISODES = 500  # a kill can cost at most one save (20 episodes): 20 kills never finish the run
@@ -94,7 +94,7 @@ def test_a_crash_while_pruning_never_leaves_a_half_deleted_checkpoint(
     ``ckpt-*`` folder with some of its files gone."""
     import shutil
 
-    from pursuit.train import Trainer
+    from pursuit.training.train import Trainer
 
     run_dir = tmp_path / "run"
     train(run_config(episodes=40), run_dir, progress=False)  # checkpoints at 20 and 40
@@ -124,7 +124,7 @@ def test_a_crash_while_pruning_never_leaves_a_half_deleted_checkpoint(
 def test_saving_an_already_saved_state_never_rewrites_it(tmp_path: Path) -> None:
     """A stop right after a periodic save saves the same state again: the verified checkpoint
     is kept as it is (rewriting it meant deleting it first)."""
-    from pursuit.train import Trainer
+    from pursuit.training.train import Trainer
 
     run_dir = tmp_path / "run"
     train(run_config(episodes=20, keep_checkpoints=1), run_dir, progress=False)

@@ -13,7 +13,7 @@ from reliability_helpers import final_hashes, metrics, pursuit_cmd, run_config, 
 
 from pursuit.algos.learner import Learner, seed63
 from pursuit.env.rng import _GOLDEN, env_keys
-from pursuit.train import train
+from pursuit.training.train import train
 
 ALGOS = ("imddpg", "maddpg", "a2maddpg")
 

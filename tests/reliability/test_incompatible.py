@@ -12,10 +12,10 @@ from pathlib import Path
 import pytest
 from reliability_helpers import metrics, run_config, train_argv
 
-from pursuit import checkpoint
 from pursuit.cli import main
 from pursuit.errors import EXIT_CHECKPOINT
-from pursuit.train import train
+from pursuit.training import checkpoint
+from pursuit.training.train import train
 
 CHANGES = [
     (["--set", "scenario.num_pursuers=4"], "scenario.num_pursuers: 3 → 4"),

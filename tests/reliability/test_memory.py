@@ -12,12 +12,12 @@ import numpy as np
 import pytest
 from reliability_helpers import PY, train_argv
 
-from pursuit import buffer as buffer_mod
-from pursuit.buffer import ReplayBuffer
+from pursuit import memory as memory_mod
 from pursuit.cli import main
 from pursuit.config import ConfigError, load_scenario
 from pursuit.env.vector import MAX_ENVS, VecEnv, estimate_bytes
 from pursuit.errors import EXIT_USAGE, UsageError
+from pursuit.training.buffer import ReplayBuffer
 
 BIG = {
     "num_pursuers": 64,
@@ -60,7 +60,7 @@ def test_absurd_env_count_is_refused_before_allocation() -> None:
 def test_env_count_refused_via_the_cli_names_the_key_estimate_and_memory(
     tmp_path: Path, capsys, monkeypatch
 ) -> None:
-    monkeypatch.setattr(buffer_mod, "available_memory", lambda: 2**30)  # a 1 GiB machine
+    monkeypatch.setattr(memory_mod, "available_memory", lambda: 2**30)  # a 1 GiB machine
     argv = [
         *train_argv(tmp_path / "run", num_envs=65536),
         "--set",
@@ -133,8 +133,8 @@ def test_env_estimate_within_10_percent_of_what_a_step_holds(overrides, num_envs
 
 RSS_SCRIPT = """
 import json, sys
-from pursuit.runconfig import load_run
-from pursuit.train import Trainer
+from pursuit.config.run import load_run
+from pursuit.training.train import Trainer
 
 def rss():
     for line in open("/proc/self/status"):
@@ -178,9 +178,9 @@ def test_a_container_memory_limit_counts_as_the_available_memory(
     limit, usage = tmp_path / "memory.max", tmp_path / "memory.current"
     limit.write_text(f"{2**30}\n")
     usage.write_text(f"{100 * 2**20}\n")
-    monkeypatch.setattr(buffer_mod, "CGROUP_MEMORY", ((str(limit), str(usage)),))
-    assert buffer_mod.available_memory() == 2**30 - 100 * 2**20  # less than the host's MemAvailable
+    monkeypatch.setattr(memory_mod, "CGROUP_MEMORY", ((str(limit), str(usage)),))
+    assert memory_mod.available_memory() == 2**30 - 100 * 2**20  # less than the host's MemAvailable
     with pytest.raises(UsageError, match=r"only 924 MiB of memory is available"):
         ReplayBuffer(5 * 10**6, {"pursuer": (3, 15), "evader": (1, 15)}, 4)
     limit.write_text("max\n")  # no limit: the host's figure
-    assert buffer_mod.available_memory() > 2**30
+    assert memory_mod.available_memory() > 2**30

@@ -1,7 +1,8 @@
 """Promise 8 — numerical faults: NaN/inf injected into a reward, an observation, a critic
 weight (online or target), the Adam moments, or an absurd learning rate: detected within one
 update round, the error says where it came from, exit code 4, and the last good checkpoint
-is never overwritten. (tests/test_train.py has the basic NaN-weight and NaN-reward cases.)"""
+is never overwritten. (tests/training/test_train.py has the basic NaN-weight and NaN-reward
+cases.)"""
 
 from __future__ import annotations
 
@@ -13,11 +14,11 @@ import pytest
 import torch
 from reliability_helpers import newest, run_config, temporaries, train_argv
 
-from pursuit import checkpoint
 from pursuit.cli import main
 from pursuit.env.vector import VecEnv
 from pursuit.errors import EXIT_NUMERIC, NumericalError
-from pursuit.train import Trainer, train
+from pursuit.training import checkpoint
+from pursuit.training.train import Trainer, train
 
 
 @pytest.fixture

@@ -21,12 +21,12 @@ from reliability_helpers import (
     train_argv,
 )
 
-from pursuit.train import train
+from pursuit.training.train import train
 
 STOP_AT = """
 import json, sys
-from pursuit.runconfig import load_run
-from pursuit.train import Trainer
+from pursuit.config.run import load_run
+from pursuit.training.train import Trainer
 run = load_run("smoke", overrides=json.loads(sys.argv[1]))
 t = Trainer(run, sys.argv[2], progress=False)
 for _ in range(int(sys.argv[3])):  # the training loop's body, stopped at a chosen vec step

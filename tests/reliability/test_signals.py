@@ -23,9 +23,9 @@ from reliability_helpers import (
     wait_for,
 )
 
-from pursuit import checkpoint
 from pursuit.errors import EXIT_INTERRUPTED
-from pursuit.train import Trainer, train
+from pursuit.training import checkpoint
+from pursuit.training.train import Trainer, train
 
 EPISODES = 100
 

@@ -19,11 +19,11 @@ from typing import Any
 import pytest
 from reliability_helpers import PY, final_hashes, metrics, run_config, wait_for
 
-from pursuit import checkpoint
 from pursuit.env.vector import VecEnv
 from pursuit.experiments.sweep import FAILED, RunSpec, run_sweep
-from pursuit.runs import DONE
-from pursuit.train import Trainer
+from pursuit.training import checkpoint
+from pursuit.training.runs import DONE
+from pursuit.training.train import Trainer
 
 # Different lengths so that, with two workers, one run is done while another is half-way.
 EPISODES = {"s0": 40, "s1": 160, "s2": 60, "s3": 60, "s4": 40}
@@ -94,7 +94,7 @@ def _assert_equal_to_reference(runs: Path, reference: Path, names: Any = EPISODE
 SWEEP_SCRIPT = """
 import json, sys
 from pursuit.experiments.sweep import RunSpec, run_sweep
-from pursuit.runconfig import load_run
+from pursuit.config.run import load_run
 specs = [RunSpec(n, load_run("smoke", overrides=o)) for n, o in json.loads(sys.argv[2])]
 res = run_sweep(specs, sys.argv[1], backend=sys.argv[3], workers=2)
 print(json.dumps(res.status))

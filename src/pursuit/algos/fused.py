@@ -6,7 +6,7 @@ with the backward passes written out, because on a CPU the cost of a round at th
 sizes is mostly per-op overhead and allocation, not arithmetic. Written out, a round is
 about 200 tensor ops for all agents of both teams, against about 640 for autograd over
 per-team modules; ``tests/algos/test_fused.py`` holds it to the autograd reference
-(:mod:`pursuit.algos.reference`) for every algorithm, view and team mix.
+(:mod:`pursuit.algos.autograd`) for every algorithm, view and team mix.
 
 Layout: a group of G agents shares one set of tensors per network, ``net = [W_1, b_1, …,
 W_L, b_L]`` with W_l (G, out, in) and b_l (G, out) (the :class:`BatchedLinear` storage).

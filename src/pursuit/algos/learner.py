@@ -24,10 +24,10 @@ from pursuit.algos.fused import GroupNets, RoundInputs
 from pursuit.algos.networks import BatchedMLP, clip_per_agent_
 from pursuit.algos.perturbations import perturbation_eps, state_attack
 from pursuit.algos.views import critic_input, critic_input_dim, with_own
-from pursuit.allocator import retain_freed_memory
 from pursuit.config import ScenarioConfig
+from pursuit.config.run import ALGOS, AlgoSpec, RunConfig
 from pursuit.errors import NumericalError
-from pursuit.runconfig import ALGOS, AlgoSpec, RunConfig
+from pursuit.training.allocator import retain_freed_memory
 
 TEAMS = ("pursuer", "evader")
 
@@ -147,9 +147,9 @@ class Learner:
     """Every agent's policy in one game, and the update round of the learned teams."""
 
     def __init__(self, run: RunConfig, seed: int = 0) -> None:
-        from pursuit.scripted import make_scripted
+        from pursuit.policies.scripted import make_scripted
 
-        retain_freed_memory()  # process-wide: see pursuit.allocator
+        retain_freed_memory()  # process-wide: see pursuit.training.allocator
         self.run = run
         cfg = run.scenario
         self.device = torch.device(run.train.device)

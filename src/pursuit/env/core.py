@@ -25,6 +25,7 @@ from pursuit.env.rng import normal
 from pursuit.env.sensors import readings_dirs
 from pursuit.env.spawn import spawn_agents_env, spawn_obstacles_env
 from pursuit.env.state import EnvState, copy_state
+from pursuit.errors import SpawnError
 
 PARALLEL_MIN_ENVS = 256  # below this, thread start-up costs more than it saves
 
@@ -46,10 +47,6 @@ class StepOut(NamedTuple):
     @property
     def done(self) -> np.ndarray:
         return self.terminated | self.truncated
-
-
-class SpawnError(RuntimeError):
-    """The scenario's geometry left no room to place an obstacle or an agent."""
 
 
 # --------------------------------------------------------------------------- per env

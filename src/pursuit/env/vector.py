@@ -7,17 +7,15 @@ from typing import Any
 import gymnasium
 import numpy as np
 
-from pursuit.config import ConfigError, ScenarioConfig, load_scenario
+from pursuit import memory
+from pursuit.config import ScenarioConfig, load_scenario
 from pursuit.env import core
 from pursuit.env.params import make_params
 from pursuit.env.rng import env_keys
 from pursuit.env.state import EnvState, empty_state, state_bytes
+from pursuit.errors import ActionError, ConfigError
 
 MAX_ENVS = 1 << 20
-
-
-class ActionError(ValueError):
-    """Actions of the wrong shape, non-finite, or outside [-1, 1]."""
 
 
 def check_actions(actions: Any, num_envs: int, names: tuple[str, ...]) -> np.ndarray:
@@ -119,10 +117,8 @@ def estimate_bytes(config: ScenarioConfig, num_envs: int) -> int:
 def check_memory(config: ScenarioConfig, num_envs: int) -> None:
     """Refuse (ConfigError, before allocating) a batch whose estimate exceeds 80 % of the
     available memory, naming ``num_envs``, the estimate and what is available."""
-    from pursuit.buffer import available_memory  # (pursuit.buffer imports this module's users)
-
     need = estimate_bytes(config, num_envs)
-    avail = available_memory()
+    avail = memory.available_memory()
     if avail is not None and need > 0.8 * avail:
         raise ConfigError(
             "num_envs",

@@ -101,7 +101,8 @@ def capture_figure(out: Path, exp: str, seeds: list[int], smooth: int) -> Figure
 
 def trajectories_figure(out: Path, seed: int) -> Figure:
     """Fig 13: each exp1 pursuer team from the Table 5 start (training seed ``seed``)."""
-    from pursuit.render import Trajectory, plot_trajectories
+    from pursuit.policies.draw import plot_trajectories
+    from pursuit.policies.rollout import Trajectory
 
     fig, axes = _figure(3, 4.6)
     fig.set_size_inches(15.0, 5.4)

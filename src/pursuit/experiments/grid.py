@@ -5,9 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Literal
 
+from pursuit.config.run import RunConfig, load_run
 from pursuit.experiments.paper import ALGOS
 from pursuit.experiments.sweep import RunSpec
-from pursuit.runconfig import RunConfig, load_run
 
 Scale = Literal["smoke", "quick", "paper"]
 SCALES: tuple[str, ...] = ("smoke", "quick", "paper")

@@ -28,7 +28,7 @@ def _meta(out: Path) -> dict:
 
 
 def _cpu_time(out: Path) -> tuple[float, float, int]:
-    from pursuit.train import run_seconds
+    from pursuit.training.train import run_seconds
 
     wall = cpu = 0.0
     n = 0

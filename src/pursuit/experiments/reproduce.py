@@ -2,7 +2,7 @@
 
 Layout of the output folder::
 
-    runs/<run>/            one training run per (pursuers, evaders, seed); see pursuit.runs
+    runs/<run>/            one training run per (pursuers, evaders, seed); see pursuit.training.runs
     eval/exp3/<run>.npz    Table 5 start: trajectory (+ .json metrics) of each exp1 run
     eval/exp4/<run>.csv    exp1 policies on the paired random test episodes
     eval/exp5/<run>.csv    exp2 policies, likewise
@@ -23,7 +23,7 @@ from typing import Any
 from pursuit.errors import UsageError
 from pursuit.experiments.grid import SCALE_SPECS, SCALES, exp_pairs, run_name, training_specs
 from pursuit.experiments.sweep import Backend, run_sweep
-from pursuit.runs import DONE
+from pursuit.training.runs import DONE
 
 EXPERIMENTS = ("exp1", "exp2", "exp3", "exp4", "exp5")
 EVAL_SEED = 2021  # the paired test episodes: identical starts for every policy
@@ -57,8 +57,9 @@ def evaluate_runs(
 
     import pandas as pd
 
-    from pursuit.evaluate import load_policy, play
-    from pursuit.render import rollout
+    from pursuit.policies.evaluate import play
+    from pursuit.policies.policy import load_policy
+    from pursuit.policies.rollout import rollout
 
     episodes = SCALE_SPECS[scale].eval_episodes
     for exp in (x for x in exps if x in ("exp3", "exp4", "exp5")):

@@ -20,9 +20,9 @@ from pathlib import Path
 from typing import Any, Literal
 
 from pursuit.config import to_dict
+from pursuit.config.run import RunConfig, load_run
 from pursuit.errors import UsageError
-from pursuit.runconfig import RunConfig, load_run
-from pursuit.runs import CONFIG, DONE
+from pursuit.training.runs import CONFIG, DONE
 
 FAILED = "FAILED"
 Backend = Literal["local", "ray"]
@@ -55,7 +55,7 @@ def run_one(name: str, run_data: dict[str, Any], runs_dir: str) -> dict[str, Any
     ``run_data`` is ``to_dict(RunConfig)``: plain data, so it crosses process and Ray
     boundaries unchanged.
     """
-    from pursuit.train import train
+    from pursuit.training.train import train
 
     run_dir = Path(runs_dir) / name
     if (run_dir / DONE).is_file():

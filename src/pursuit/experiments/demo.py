@@ -23,9 +23,9 @@ from typing import Any
 
 from tqdm.auto import tqdm
 
-from pursuit.evaluate import evaluate
 from pursuit.experiments.stats import fmt_ci
-from pursuit.render import render_scripted
+from pursuit.policies.evaluate import evaluate
+from pursuit.policies.render import render_scripted
 
 __all__ = ["run_demo", "summary_markdown"]
 
@@ -45,7 +45,7 @@ def _finite(x: Any) -> Any:
 
 
 def _fmt(c: dict[str, Any], digits: int = 2) -> str:
-    """``mean [lo, hi]`` of a :func:`pursuit.evaluate.mean_ci` / ``wilson_ci`` record."""
+    """``mean [lo, hi]`` of a :func:`pursuit.policies.evaluate.mean_ci` / ``wilson_ci`` record."""
     mean, lo, hi = (math.nan if c.get(k) is None else float(c[k]) for k in ("mean", "lo", "hi"))
     return fmt_ci(mean, lo, hi, digits)
 

@@ -9,9 +9,9 @@ from pathlib import Path
 
 import pytest
 
-from pursuit.evaluate import evaluate
-from pursuit.runconfig import load_run
-from pursuit.train import train
+from pursuit.config.run import load_run
+from pursuit.policies.evaluate import evaluate
+from pursuit.training.train import train
 
 TRAIN = {
     "episodes": 600,

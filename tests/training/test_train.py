@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 import torch
 
-from pursuit import checkpoint
+from pursuit.config.run import load_run
 from pursuit.errors import CheckpointError, NumericalError, UsageError
-from pursuit.runconfig import load_run
-from pursuit.train import Trainer, train
+from pursuit.training import checkpoint
+from pursuit.training.train import Trainer, train
 
 SMALL = {
     "episodes": 40,
@@ -151,14 +151,14 @@ def test_state_attack_changes_actions_only_when_on() -> None:
 
 
 def test_buffer_too_large_is_refused_before_allocation() -> None:
-    from pursuit.buffer import ReplayBuffer
+    from pursuit.training.buffer import ReplayBuffer
 
     with pytest.raises(UsageError, match=r"train.buffer_size: .* MiB"):
         ReplayBuffer(10**11, {"pursuer": (3, 15), "evader": (1, 15)}, 4)
 
 
 def test_buffer_estimate_matches_allocation() -> None:
-    from pursuit.buffer import ReplayBuffer
+    from pursuit.training.buffer import ReplayBuffer
 
     shapes = {"pursuer": (3, 15), "evader": (1, 15)}
     buf = ReplayBuffer(10_000, shapes, 4)

@@ -13,16 +13,10 @@ from PIL import Image, ImageSequence
 
 from pursuit import ScenarioConfig, VecEnv, load_scenario
 from pursuit.errors import UsageError
-from pursuit.render import (
-    Trajectory,
-    animate,
-    plot_trajectories,
-    render_frame,
-    render_scripted,
-    rollout,
-    save_figure,
-)
-from pursuit.scripted import make_scripted
+from pursuit.policies.draw import animate, plot_trajectories, render_frame, save_figure
+from pursuit.policies.render import render_scripted
+from pursuit.policies.rollout import Trajectory, rollout
+from pursuit.policies.scripted import make_scripted
 
 pytestmark = pytest.mark.filterwarnings("error")
 

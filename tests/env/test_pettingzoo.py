@@ -9,7 +9,7 @@ from pettingzoo.test import parallel_api_test, parallel_seed_test
 from pursuit import ActionError, VecEnv, load_scenario
 from pursuit.errors import UsageError
 from pursuit.pettingzoo import PursuitParallelEnv, parallel_env
-from pursuit.scripted import make_scripted
+from pursuit.policies.scripted import make_scripted
 
 pytestmark = pytest.mark.filterwarnings("error")
 

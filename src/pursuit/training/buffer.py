@@ -2,55 +2,12 @@
 
 from __future__ import annotations
 
-import os
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from pursuit import memory
 from pursuit.errors import UsageError
-
-#: (limit, usage) files of the cgroup v2 and v1 memory controllers.
-CGROUP_MEMORY = (
-    ("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current"),
-    ("/sys/fs/cgroup/memory/memory.limit_in_bytes", "/sys/fs/cgroup/memory/memory.usage_in_bytes"),
-)
-
-
-def _cgroup_room() -> int | None:
-    """Bytes left under this container's memory limit, None if there is no limit."""
-    for limit_file, usage_file in CGROUP_MEMORY:
-        try:
-            raw = Path(limit_file).read_text().strip()
-            if raw == "max" or int(raw) >= 1 << 60:
-                continue
-            return max(0, int(raw) - int(Path(usage_file).read_text().strip()))
-        except (OSError, ValueError):
-            continue
-    return None
-
-
-def available_memory() -> int | None:
-    """Bytes of memory available to this process: MemAvailable on Linux, or less where a
-    container's memory limit leaves less; None if unknown."""
-    avail: int | None = None
-    try:
-        with open("/proc/meminfo") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    avail = int(line.split()[1]) * 1024
-                    break
-    except OSError:
-        pass
-    if avail is None:
-        try:
-            avail = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-        except (ValueError, OSError, AttributeError):
-            avail = None
-    room = _cgroup_room()
-    if room is not None:
-        avail = room if avail is None else min(avail, room)
-    return avail
 
 
 class ReplayBuffer:
@@ -69,7 +26,7 @@ class ReplayBuffer:
         self.team_shapes = dict(team_shapes)
         self.num_agents = num_agents
         need = self.estimate_bytes(capacity, team_shapes, num_agents)
-        avail = available_memory()
+        avail = memory.available_memory()
         if avail is not None and need > 0.8 * avail:
             raise UsageError(
                 f"train.buffer_size: {capacity} transitions need {need / 2**20:,.0f} MiB, but only "

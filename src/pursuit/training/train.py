@@ -23,16 +23,16 @@ from typing import Any
 import numpy as np
 import torch
 
-from pursuit import checkpoint
 from pursuit.algos.learner import Learner, seed63
-from pursuit.buffer import ReplayBuffer
 from pursuit.config import ConfigError, to_dict
+from pursuit.config.run import RunConfig
+from pursuit.env.metrics import episode_metrics
 from pursuit.env.state import EnvState
 from pursuit.env.vector import VecEnv
 from pursuit.errors import CheckpointError, Interrupted, NumericalError, UsageError
-from pursuit.metrics import episode_metrics
-from pursuit.runconfig import RunConfig
-from pursuit.runs import (
+from pursuit.training import checkpoint
+from pursuit.training.buffer import ReplayBuffer
+from pursuit.training.runs import (
     DONE,
     METRICS,
     RESUMABLE_CHANGES,

@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import math
+from collections.abc import Mapping
+
 import numpy as np
 
 from pursuit.env.core import StepOut
+from pursuit.env.state import EnvState
 
 #: Columns of one episode's metrics row, in file order.
 EPISODE_COLUMNS = (
@@ -47,3 +51,32 @@ def episode_metrics(out: StepOut, num_pursuers: int) -> dict[str, np.ndarray]:
         "collided_evaders": (coll[:, p:].sum(axis=1) > 0).astype(np.int64),
         "length": ep["length"][done].astype(np.int64),
     }
+
+
+def episode_record(metrics: Mapping[str, np.ndarray], k: int = 0) -> dict[str, float | int | None]:
+    """Row ``k`` of :func:`pursuit.env.metrics.episode_metrics` as JSON-ready Python scalars.
+
+    ``first_capture_step`` is an int, or ``None`` for an episode without capture (NaN).
+    """
+    row: dict[str, float | int | None] = {}
+    for key, col in metrics.items():
+        if key == "env":
+            continue
+        v = col[k].item()
+        if isinstance(v, float) and math.isnan(v):
+            v = None
+        row[key] = int(v) if key == "first_capture_step" and v is not None else v
+    return row
+
+
+def partial_metrics(state: EnvState, out: StepOut, num_pursuers: int) -> dict[str, np.ndarray]:
+    """Metrics of the episodes in progress (every env), from the state's running accumulators."""
+    ep = {
+        "return": state.ep_return,
+        "capture_events": state.ep_capture_events,
+        "first_capture_step": state.ep_first_capture,
+        "collision_steps": state.ep_collision_steps,
+        "length": state.t,
+    }
+    ones = np.ones(state.num_envs, dtype=np.bool_)
+    return episode_metrics(out._replace(truncated=ones, episode=ep), num_pursuers)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pursuit.buffer import ReplayBuffer
+from pursuit.training.buffer import ReplayBuffer
 
 SHAPES = {"pursuer": (3, 5), "evader": (2, 4)}
 

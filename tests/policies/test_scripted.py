@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from pursuit import load_scenario, make_vec_env
+from pursuit.env.metrics import episode_metrics
 from pursuit.errors import UsageError
-from pursuit.metrics import episode_metrics
-from pursuit.scripted import SCRIPTED, ObsLayout, joint_action, make_scripted
+from pursuit.policies.scripted import SCRIPTED, ObsLayout, joint_action, make_scripted
 
 PAPER = load_scenario("paper")
 

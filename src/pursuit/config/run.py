@@ -13,20 +13,19 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-from pursuit.config import (
+from pursuit.config.scenario import ScenarioConfig, load_scenario
+from pursuit.config.schema import (
     POSITIVE,
     UNIT_OPEN_CLOSED,
     Bound,
-    ConfigError,
-    ScenarioConfig,
     _deep_merge,
     build,
-    load_scenario,
     preset_names,
     read_preset,
     read_toml,
     spec,
 )
+from pursuit.errors import ConfigError
 
 Algo = Literal["imddpg", "maddpg", "a2maddpg"]
 Player = Literal["imddpg", "maddpg", "a2maddpg", "greedy", "flee", "still", "random"]

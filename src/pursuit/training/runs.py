@@ -4,7 +4,7 @@ Layout of ``run_dir``::
 
     config.toml        the resolved RunConfig (every field), the run's identity
     metrics.csv        one row per finished episode (SPEC §5), append-only
-    checkpoints/       crash-safe checkpoints (pursuit.checkpoint)
+    checkpoints/       crash-safe checkpoints (pursuit.training.checkpoint)
     tb/                TensorBoard scalars
     DONE               written when training reached its episode count
 """
@@ -21,9 +21,9 @@ from typing import Any
 import numpy as np
 
 from pursuit.config import to_dict
+from pursuit.config.run import RunConfig, load_run
+from pursuit.env.metrics import EPISODE_COLUMNS
 from pursuit.errors import CheckpointError, UsageError
-from pursuit.metrics import EPISODE_COLUMNS
-from pursuit.runconfig import RunConfig, load_run
 
 CONFIG = "config.toml"
 METRICS = "metrics.csv"

@@ -1,19 +1,13 @@
-"""Recorded episodes and their pictures: rollouts, Fig 13-style plots, animations, frames.
+"""Pictures of recorded episodes: Fig 13-style plots, animations, single frames.
 
 Everything draws on matplotlib ``Figure`` objects with the Agg canvas, never through
 ``pyplot``: nothing here needs a display or changes the caller's matplotlib backend.
 
->>> traj = rollout("exp3", make_scripted("greedy", "pursuer", cfg),
-...                make_scripted("flee", "evader", cfg), seed=0)
->>> save_figure(plot_trajectories(traj, cfg), "fig13.png")
+>>> save_figure(plot_trajectories(traj), "fig13.png")
 """
 
 from __future__ import annotations
 
-import json
-import math
-from collections.abc import Mapping
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -30,219 +24,15 @@ from matplotlib.ticker import MaxNLocator
 from PIL import Image
 from tqdm.auto import tqdm
 
-from pursuit.config import ScenarioConfig, load_scenario, to_dict
-from pursuit.env import core
+from pursuit.config import ScenarioConfig
 from pursuit.env.state import EnvState
-from pursuit.env.vector import VecEnv, check_actions
 from pursuit.errors import UsageError
-from pursuit.metrics import episode_metrics
-from pursuit.scripted import TeamPolicy, joint_action
+from pursuit.policies.rollout import Trajectory
 
-__all__ = [
-    "Trajectory",
-    "animate",
-    "episode_record",
-    "plot_trajectories",
-    "render_frame",
-    "render_scripted",
-    "rollout",
-    "save_figure",
-    "terminal_state",
-]
+__all__ = ["GIF_FPS", "animate", "plot_trajectories", "render_frame", "save_figure"]
 
 GIF_FPS = 10
 _OBSTACLE = "0.55"
-
-
-# --------------------------------------------------------------------------- records
-def episode_record(metrics: Mapping[str, np.ndarray], k: int = 0) -> dict[str, float | int | None]:
-    """Row ``k`` of :func:`pursuit.metrics.episode_metrics` as JSON-ready Python scalars.
-
-    ``first_capture_step`` is an int, or ``None`` for an episode without capture (NaN).
-    """
-    row: dict[str, float | int | None] = {}
-    for key, col in metrics.items():
-        if key == "env":
-            continue
-        v = col[k].item()
-        if isinstance(v, float) and math.isnan(v):
-            v = None
-        row[key] = int(v) if key == "first_capture_step" and v is not None else v
-    return row
-
-
-def terminal_state(env: VecEnv, prev: EnvState, actions: Any) -> EnvState:
-    """The state right after ``env.step(actions)`` from ``prev``, before any auto-reset.
-
-    ``VecEnv.step`` restarts finished envs in the same pass, so its state after an
-    episode's last step is already the next episode's start. This replays that step with
-    episode ends switched off; the kernels are pure and each env's random stream lives in
-    ``prev``, so the replay is exact (same action and observation noise draws).
-    """
-    p = env.params._replace(max_steps=1 << 62, term_capture=False, term_collision=False)
-    a = check_actions(actions, env.num_envs, env.agent_names)
-    return core.step(p, prev, a)[0]
-
-
-def _partial_metrics(env: VecEnv, out: core.StepOut) -> dict[str, np.ndarray]:
-    """Metrics of the episodes in progress, from the state's running accumulators."""
-    s = env.state
-    ep = {
-        "return": s.ep_return,
-        "capture_events": s.ep_capture_events,
-        "first_capture_step": s.ep_first_capture,
-        "collision_steps": s.ep_collision_steps,
-        "length": s.t,
-    }
-    ones = np.ones(env.num_envs, dtype=np.bool_)
-    return episode_metrics(out._replace(truncated=ones, episode=ep), env.config.num_pursuers)
-
-
-@dataclass(eq=False)
-class Trajectory:
-    """One recorded episode (env 0) of T steps, N agents (P pursuers first), K obstacles.
-
-    Index ``t`` of the per-state arrays is the state after step ``t`` (0 = the start).
-    """
-
-    positions: np.ndarray  # (T+1, N, 2) km
-    velocities: np.ndarray  # (T+1, N, 2) km/s
-    headings: np.ndarray  # (T+1, N) rad
-    obstacles: np.ndarray  # (T+1, K, 3) x, y, r km
-    in_range: np.ndarray  # (T, P) bool: pursuer within attack range of an evader at step t+1
-    collided: np.ndarray  # (T, N) bool: inside an obstacle
-    rewards: np.ndarray  # (T, N) float32
-    metrics: dict[str, float | int | None]  # SPEC §5, see pursuit.metrics.EPISODE_COLUMNS
-    agent_names: tuple[str, ...]
-    num_pursuers: int
-    config: dict[str, Any] = field(default_factory=dict)  # the scenario, as plain data
-    info: dict[str, Any] = field(default_factory=dict)  # scenario label, seed, policy names
-
-    @property
-    def num_steps(self) -> int:
-        return int(self.rewards.shape[0])
-
-    @property
-    def first_in_range(self) -> np.ndarray:
-        """(P,) int: 1-based step at which each pursuer first got within attack range, 0 = never."""
-        hit = self.in_range.any(axis=0)
-        return np.where(hit, np.argmax(self.in_range, axis=0) + 1, 0)
-
-    def scenario(self) -> ScenarioConfig:
-        """The recorded scenario as a validated config."""
-        return load_scenario(self.config)
-
-    _ARRAYS = (
-        "positions",
-        "velocities",
-        "headings",
-        "obstacles",
-        "in_range",
-        "collided",
-        "rewards",
-    )
-
-    def save(self, path: str | Path) -> Path:
-        """Write a compressed ``.npz`` (arrays, plus the rest as JSON); returns its path."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        meta = {
-            "metrics": self.metrics,
-            "agent_names": list(self.agent_names),
-            "num_pursuers": self.num_pursuers,
-            "config": self.config,
-            "info": self.info,
-        }
-        arrays = {k: getattr(self, k) for k in self._ARRAYS}
-        np.savez_compressed(path, meta=np.array(json.dumps(meta)), **arrays)
-        return path
-
-    @classmethod
-    def load(cls, path: str | Path) -> Trajectory:
-        with np.load(Path(path), allow_pickle=False) as z:
-            meta = json.loads(str(z["meta"]))
-            arrays = {k: z[k] for k in cls._ARRAYS}
-        return cls(
-            **arrays,
-            metrics=meta["metrics"],
-            agent_names=tuple(meta["agent_names"]),
-            num_pursuers=meta["num_pursuers"],
-            config=meta["config"],
-            info=meta["info"],
-        )
-
-
-# --------------------------------------------------------------------------- rollout
-def _label(scenario: Any) -> str:
-    """A short name for titles: the preset's name, the TOML file's stem, else "custom"."""
-    if isinstance(scenario, Path) or (isinstance(scenario, str) and scenario.endswith(".toml")):
-        return Path(scenario).stem
-    return scenario if isinstance(scenario, str) else "custom"
-
-
-def rollout(
-    env_or_scenario: VecEnv | str | Path | ScenarioConfig,
-    pursuer_policy: TeamPolicy,
-    evader_policy: TeamPolicy,
-    seed: int,
-    max_steps: int | None = None,
-) -> Trajectory:
-    """Play one episode from ``reset(seed)`` and record env 0 of the VecEnv.
-
-    A policy is anything with ``act(obs_team (E, n, D)) -> (E, n, 2)``. The recording stops
-    at the episode's end, or after ``max_steps`` steps (the metrics are then those of the
-    unfinished episode). Given a scenario, a VecEnv with one env is made for it.
-    """
-    env = (
-        env_or_scenario
-        if isinstance(env_or_scenario, VecEnv)
-        else VecEnv(load_scenario(env_or_scenario), num_envs=1, seed=seed)
-    )
-    limit = env.config.max_steps if max_steps is None else int(max_steps)
-    if limit < 1:
-        raise UsageError(f"max_steps: {max_steps!r} out of range; allowed [1, inf) or None")
-    obs = env.reset(seed=seed)
-    states = [env.state]
-    in_range, collided, rewards = [], [], []
-    metrics: dict[str, np.ndarray] | None = None
-    for _ in range(limit):
-        a = joint_action(pursuer_policy, evader_policy, obs)
-        prev = env.state
-        out = env.step(a)
-        done = bool(out.done[0])
-        states.append(terminal_state(env, prev, a) if done else env.state)
-        in_range.append(out.in_range[0])
-        collided.append(out.collided[0])
-        rewards.append(out.reward[0])
-        if done:
-            metrics = episode_metrics(out, env.config.num_pursuers)
-            break
-        obs = out.obs
-    if metrics is None:
-        metrics = _partial_metrics(env, out)
-    return Trajectory(
-        positions=np.stack([s.pos[0] for s in states]),
-        velocities=np.stack([s.vel[0] for s in states]),
-        headings=np.stack([s.heading[0] for s in states]),
-        obstacles=np.stack([s.obst[0] for s in states]),
-        in_range=np.stack(in_range),
-        collided=np.stack(collided),
-        rewards=np.stack(rewards),
-        metrics=episode_record(metrics, 0),
-        agent_names=env.agent_names,
-        num_pursuers=env.config.num_pursuers,
-        config=to_dict(env.config),
-        info={
-            "scenario": _label(env_or_scenario),
-            "seed": int(seed),
-            "pursuers": _policy_name(pursuer_policy),
-            "evaders": _policy_name(evader_policy),
-        },
-    )
-
-
-def _policy_name(policy: Any) -> str:
-    return str(getattr(policy, "name", type(policy).__name__))
 
 
 # --------------------------------------------------------------------------- drawing
@@ -509,80 +299,3 @@ def animate(
             scene.show(traj, t)
             writer.grab_frame()
     return path
-
-
-_write_animation = animate  # render_scripted's ``animate`` argument shadows the name
-
-
-# --------------------------------------------------------------------------- CLI job
-def render_scripted(
-    scenario: str | Path | ScenarioConfig,
-    overrides: Mapping[str, Any],
-    pursuers: str,
-    evaders: str,
-    seed: int,
-    out: Path,
-    animate: bool = True,
-) -> dict[str, Path]:
-    """One episode of scripted policies: see :func:`render_players`."""
-    return render_players(pursuers, evaders, scenario, overrides, seed, out, animate)
-
-
-def render_players(
-    pursuers: str | Path,
-    evaders: str | Path,
-    scenario: str | Path | ScenarioConfig | None = None,
-    overrides: Mapping[str, Any] | None = None,
-    seed: int = 0,
-    out: Path = Path("render-output"),
-    animate: bool = True,
-) -> dict[str, Path]:
-    """One episode of two players — scripted names or trained run folders — drawn to ``out``.
-
-    Writes ``trajectory.png``, ``trajectory.npz``, ``metrics.json`` and, if ``animate``,
-    ``episode.gif``; prints a one-line summary and where the files went. Returns the
-    paths keyed ``figure``, ``trajectory``, ``metrics``, ``animation``. The scenario
-    defaults to the training scenario of a run folder, else ``paper``.
-    """
-    from pursuit.evaluate import team_player
-    from pursuit.runs import read_config
-
-    if scenario is None:
-        runs = [Path(x) for x in (pursuers, evaders) if Path(x).is_dir()]
-        scenario = read_config(runs[0]).scenario if runs else "paper"
-    config = load_scenario(scenario, **dict(overrides or {}))
-    rng_p, rng_e = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2))
-    pol_p = team_player(pursuers, "pursuer", config, rng_p)
-    pol_e = team_player(evaders, "evader", config, rng_e)
-    traj = rollout(config, pol_p, pol_e, seed)
-    traj.info["scenario"] = _label(scenario)
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    paths = {
-        "figure": out / "trajectory.png",
-        "trajectory": out / "trajectory.npz",
-        "metrics": out / "metrics.json",
-    }
-    save_figure(plot_trajectories(traj, config), paths["figure"])
-    traj.save(paths["trajectory"])
-    record = {**traj.info, "metrics": traj.metrics, "config": traj.config}
-    paths["metrics"].write_text(json.dumps(record, indent=2) + "\n")
-    if animate:
-        paths["animation"] = _write_animation(traj, config, out / "episode.gif")
-    print(summary_line(traj))
-    print(f"wrote {', '.join(str(p) for p in paths.values())}")
-    return paths
-
-
-def summary_line(traj: Trajectory) -> str:
-    """One line: who played, first capture, capture events, collisions, team returns."""
-    m, i = traj.metrics, traj.info
-    first = m["first_capture_step"]
-    cap = f"first capture at step {first}" if first is not None else "no capture"
-    return (
-        f"{i['scenario']} seed {i['seed']}: {i['pursuers']} pursuers vs {i['evaders']} "
-        f"evaders, {traj.num_steps} steps: {cap}, {m['capture_events']} capture events; "
-        f"steps inside obstacles: pursuers {m['collision_steps_pursuers']}, evaders "
-        f"{m['collision_steps_evaders']}; mean return: pursuers {m['return_pursuers']:.1f}, "
-        f"evaders {m['return_evaders']:.1f}"
-    )

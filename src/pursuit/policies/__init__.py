@@ -1,0 +1,2 @@
+"""Using a policy: scripted players, trained policies from run folders, evaluation, and
+recording and drawing episodes."""

@@ -1,0 +1,171 @@
+"""Recorded episodes: :class:`Trajectory` (what happened, step by step) and :func:`rollout`.
+
+>>> traj = rollout("exp3", make_scripted("greedy", "pursuer", cfg),
+...                make_scripted("flee", "evader", cfg), seed=0)
+>>> traj.save("episode.npz")
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pursuit.config import ScenarioConfig, load_scenario, to_dict
+from pursuit.env.metrics import episode_metrics, episode_record, partial_metrics
+from pursuit.env.terminal import terminal_state
+from pursuit.env.vector import VecEnv
+from pursuit.errors import UsageError
+from pursuit.policies.scripted import TeamPolicy, joint_action
+
+__all__ = ["Trajectory", "rollout"]
+
+
+@dataclass(eq=False)
+class Trajectory:
+    """One recorded episode (env 0) of T steps, N agents (P pursuers first), K obstacles.
+
+    Index ``t`` of the per-state arrays is the state after step ``t`` (0 = the start).
+    """
+
+    positions: np.ndarray  # (T+1, N, 2) km
+    velocities: np.ndarray  # (T+1, N, 2) km/s
+    headings: np.ndarray  # (T+1, N) rad
+    obstacles: np.ndarray  # (T+1, K, 3) x, y, r km
+    in_range: np.ndarray  # (T, P) bool: pursuer within attack range of an evader at step t+1
+    collided: np.ndarray  # (T, N) bool: inside an obstacle
+    rewards: np.ndarray  # (T, N) float32
+    metrics: dict[str, float | int | None]  # SPEC §5, see pursuit.env.metrics.EPISODE_COLUMNS
+    agent_names: tuple[str, ...]
+    num_pursuers: int
+    config: dict[str, Any] = field(default_factory=dict)  # the scenario, as plain data
+    info: dict[str, Any] = field(default_factory=dict)  # scenario label, seed, policy names
+
+    @property
+    def num_steps(self) -> int:
+        return int(self.rewards.shape[0])
+
+    @property
+    def first_in_range(self) -> np.ndarray:
+        """(P,) int: 1-based step at which each pursuer first got within attack range, 0 = never."""
+        hit = self.in_range.any(axis=0)
+        return np.where(hit, np.argmax(self.in_range, axis=0) + 1, 0)
+
+    def scenario(self) -> ScenarioConfig:
+        """The recorded scenario as a validated config."""
+        return load_scenario(self.config)
+
+    _ARRAYS = (
+        "positions",
+        "velocities",
+        "headings",
+        "obstacles",
+        "in_range",
+        "collided",
+        "rewards",
+    )
+
+    def save(self, path: str | Path) -> Path:
+        """Write a compressed ``.npz`` (arrays, plus the rest as JSON); returns its path."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        meta = {
+            "metrics": self.metrics,
+            "agent_names": list(self.agent_names),
+            "num_pursuers": self.num_pursuers,
+            "config": self.config,
+            "info": self.info,
+        }
+        arrays = {k: getattr(self, k) for k in self._ARRAYS}
+        np.savez_compressed(path, meta=np.array(json.dumps(meta)), **arrays)
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> Trajectory:
+        with np.load(Path(path), allow_pickle=False) as z:
+            meta = json.loads(str(z["meta"]))
+            arrays = {k: z[k] for k in cls._ARRAYS}
+        return cls(
+            **arrays,
+            metrics=meta["metrics"],
+            agent_names=tuple(meta["agent_names"]),
+            num_pursuers=meta["num_pursuers"],
+            config=meta["config"],
+            info=meta["info"],
+        )
+
+
+# --------------------------------------------------------------------------- rollout
+def _label(scenario: Any) -> str:
+    """A short name for titles: the preset's name, the TOML file's stem, else "custom"."""
+    if isinstance(scenario, Path) or (isinstance(scenario, str) and scenario.endswith(".toml")):
+        return Path(scenario).stem
+    return scenario if isinstance(scenario, str) else "custom"
+
+
+def rollout(
+    env_or_scenario: VecEnv | str | Path | ScenarioConfig,
+    pursuer_policy: TeamPolicy,
+    evader_policy: TeamPolicy,
+    seed: int,
+    max_steps: int | None = None,
+) -> Trajectory:
+    """Play one episode from ``reset(seed)`` and record env 0 of the VecEnv.
+
+    A policy is anything with ``act(obs_team (E, n, D)) -> (E, n, 2)``. The recording stops
+    at the episode's end, or after ``max_steps`` steps (the metrics are then those of the
+    unfinished episode). Given a scenario, a VecEnv with one env is made for it.
+    """
+    env = (
+        env_or_scenario
+        if isinstance(env_or_scenario, VecEnv)
+        else VecEnv(load_scenario(env_or_scenario), num_envs=1, seed=seed)
+    )
+    limit = env.config.max_steps if max_steps is None else int(max_steps)
+    if limit < 1:
+        raise UsageError(f"max_steps: {max_steps!r} out of range; allowed [1, inf) or None")
+    obs = env.reset(seed=seed)
+    states = [env.state]
+    in_range, collided, rewards = [], [], []
+    metrics: dict[str, np.ndarray] | None = None
+    for _ in range(limit):
+        a = joint_action(pursuer_policy, evader_policy, obs)
+        prev = env.state
+        out = env.step(a)
+        done = bool(out.done[0])
+        states.append(terminal_state(env, prev, a) if done else env.state)
+        in_range.append(out.in_range[0])
+        collided.append(out.collided[0])
+        rewards.append(out.reward[0])
+        if done:
+            metrics = episode_metrics(out, env.config.num_pursuers)
+            break
+        obs = out.obs
+    if metrics is None:
+        metrics = partial_metrics(env.state, out, env.config.num_pursuers)
+    return Trajectory(
+        positions=np.stack([s.pos[0] for s in states]),
+        velocities=np.stack([s.vel[0] for s in states]),
+        headings=np.stack([s.heading[0] for s in states]),
+        obstacles=np.stack([s.obst[0] for s in states]),
+        in_range=np.stack(in_range),
+        collided=np.stack(collided),
+        rewards=np.stack(rewards),
+        metrics=episode_record(metrics, 0),
+        agent_names=env.agent_names,
+        num_pursuers=env.config.num_pursuers,
+        config=to_dict(env.config),
+        info={
+            "scenario": _label(env_or_scenario),
+            "seed": int(seed),
+            "pursuers": _policy_name(pursuer_policy),
+            "evaders": _policy_name(evader_policy),
+        },
+    )
+
+
+def _policy_name(policy: Any) -> str:
+    return str(getattr(policy, "name", type(policy).__name__))

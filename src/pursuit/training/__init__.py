@@ -1,0 +1,1 @@
+"""Learning from play: the replay buffer, the training loop, checkpoints and run folders."""
