@@ -1,8 +1,9 @@
-"""The written-out update round (pursuit.algos.fused) against the autograd reference.
+"""The written-out update round (pursuit.algos.fused) against the autograd round
+(pursuit.algos.autograd), which states the losses readably and lets torch differentiate them.
 
-Gradients are compared at the same weights (tight); whole rounds — clipping, Adam, soft
-updates, the order of teams — over several rounds (looser: Adam divides by the gradient's
-own size, so float rounding in a near-zero gradient moves a weight by up to ~1e-5).
+Gradients are compared at the same weights, on the same group tensors (tight); whole rounds
+of a learner training with each (looser: Adam divides by the gradient's own size, so float
+rounding in a near-zero gradient moves a weight by up to ~1e-5).
 """
 
 from __future__ import annotations
@@ -14,9 +15,11 @@ import numpy as np
 import pytest
 import torch
 
-from pursuit.algos.autograd import ReferenceUpdate, batch_tensors, team_batch
+from pursuit.algos import fused
+from pursuit.algos.autograd import AutogradRound
+from pursuit.algos.capabilities import FUSED_ASSUMPTIONS
+from pursuit.algos.fused import FusedRound
 from pursuit.algos.learner import Learner
-from pursuit.algos.losses import actor_loss, critic_loss, critic_target
 from pursuit.config.run import load_run
 
 PAIRS = [
@@ -29,6 +32,8 @@ PAIRS = [
     ("a2maddpg", "random"),
     ("greedy", "imddpg"),
     ("still", "maddpg"),
+    ("a2maddpg-sa", "a2maddpg-al"),
+    ("maddpg-noise", "imddpg"),
 ]
 
 
@@ -61,57 +66,47 @@ def _batch(lrn: Learner, seed: int, b: int = 48) -> dict[str, np.ndarray]:
     return out
 
 
-def _reference_grads(lrn: Learner, t: str, batch: dict[str, np.ndarray]):
-    """Autograd gradients of team t's critic and actor losses at the current weights."""
-    lc = lrn.run.learner
-    team = lrn.teams[t]
-    b = team_batch(lrn, t, batch_tensors(lrn, batch))
-    eps = team.eps if team.adversarial else None
-    y = critic_target(team.critic_target, team.spec.view, b, team.idx, lc.gamma, eps)
-    loss_c = critic_loss(team.critic, team.spec.view, b, team.idx, y)
-    g_c = torch.autograd.grad(loss_c.sum(), list(team.critic.parameters()))
-    loss_a = actor_loss(team.actor, team.critic, team.spec.view, b, team.idx, eps, lc.action_reg)
-    g_a = torch.autograd.grad(loss_a.sum(), list(team.actor.parameters()))
-    return loss_c.detach(), g_c, loss_a.detach(), g_a
-
-
 @pytest.mark.parametrize("pair", PAIRS, ids="-".join)
 @pytest.mark.parametrize("teams", [(3, 1), (2, 3)], ids=["3v1", "2v3"])
 def test_gradients_equal_autograd(pair: tuple[str, str], teams: tuple[int, int]) -> None:
     lrn = _learner(*pair, teams=teams)
     if not lrn.teams:
         pytest.skip("no learned team")
+    assert all(isinstance(g, FusedRound) for g in lrn.groups)  # auto picks it for these nets
     # Move the weights off their init so every term (targets, ReLU masks) is exercised.
     for k in range(2):
         lrn.update(_batch(lrn, 100 + k))
     batch = _batch(lrn, 1)
-    twin = copy.deepcopy(lrn)  # scripted teams draw from the learner's generator: one each
-    ref = {t: _reference_grads(twin, t, batch) for t in twin.teams}
-    inp = lrn.round_inputs(batch)
+    inp = copy.deepcopy(lrn).round_inputs(batch)  # scripted teams draw from the learner
     lc = lrn.run.learner
     for g in lrn.groups:
+        ref = g.rebuilt(AutogradRound)  # the same tensors, the autograd round
         with torch.no_grad():
             loss_c, g_c = g.critic_grads(inp, lc.gamma)
             loss_a, g_a = g.actor_grads(inp, lc.action_reg)
-        for t, sl in g.team_rows.items():
-            r_lc, r_gc, r_la, r_ga = ref[t]
-            torch.testing.assert_close(loss_c[sl], r_lc, rtol=1e-5, atol=1e-6)
-            torch.testing.assert_close(loss_a[sl], r_la, rtol=1e-5, atol=1e-6)
-            for mine, theirs in zip(g_c, r_gc):
-                torch.testing.assert_close(mine[sl], theirs, rtol=1e-4, atol=1e-6)
-            for mine, theirs in zip(g_a, r_ga):
-                torch.testing.assert_close(mine[sl], theirs, rtol=1e-4, atol=1e-6)
+        r_lc, r_gc = ref.critic_grads(inp, lc.gamma)
+        r_la, r_ga = ref.actor_grads(inp, lc.action_reg)
+        torch.testing.assert_close(loss_c, r_lc, rtol=1e-5, atol=1e-6)
+        torch.testing.assert_close(loss_a, r_la, rtol=1e-5, atol=1e-6)
+        for mine, theirs in zip(g_c, r_gc, strict=True):
+            torch.testing.assert_close(mine, theirs, rtol=1e-4, atol=1e-6)
+        for mine, theirs in zip(g_a, r_ga, strict=True):
+            torch.testing.assert_close(mine, theirs, rtol=1e-4, atol=1e-6)
+        torch.testing.assert_close(g.act_target(inp.xnT), ref.act_target(inp.xnT))
 
 
 @pytest.mark.parametrize("pair", PAIRS[:6], ids="-".join)
 @pytest.mark.parametrize("hidden", [(64, 64), (32,), (16, 24, 8)], ids=str)
-def test_rounds_equal_the_reference(pair: tuple[str, str], hidden: tuple[int, ...]) -> None:
-    lrn = _learner(*pair, hidden=list(hidden))
-    twin = copy.deepcopy(lrn)
-    ref = ReferenceUpdate(twin)
+def test_rounds_equal_the_autograd_rounds(pair: tuple[str, str], hidden: tuple[int, ...]) -> None:
+    lrn = _learner(*pair, actor_hidden=list(hidden), critic_hidden=list(hidden[::-1]))
+    twin = _learner(
+        *pair, actor_hidden=list(hidden), critic_hidden=list(hidden[::-1]), round="autograd"
+    )
+    assert [g.name for g in lrn.groups] == ["fused"] * len(lrn.groups)
+    assert [g.name for g in twin.groups] == ["autograd"] * len(twin.groups)
     for k in range(4):
         batch = _batch(lrn, k)
-        mine, theirs = lrn.update(batch), ref.update(batch)
+        mine, theirs = lrn.update(batch), twin.update(batch)
         assert list(mine) == list(theirs)
         for key in mine:
             torch.testing.assert_close(mine[key], theirs[key], rtol=1e-4, atol=1e-5)
@@ -120,6 +115,12 @@ def test_rounds_equal_the_reference(pair: tuple[str, str], hidden: tuple[int, ..
         b = dict(twin.teams[t].named_parameters())
         for name in a:
             torch.testing.assert_close(a[name], b[name], rtol=0, atol=1e-4, msg=name)
+
+
+def test_every_assumption_of_the_fused_round_is_in_its_docstring() -> None:
+    assert fused.__doc__ is not None
+    for _, need, _ in FUSED_ASSUMPTIONS:
+        assert f"- {need}" in fused.__doc__, need
 
 
 def test_groups_follow_the_critic_view() -> None:

@@ -3,7 +3,7 @@
 import numpy as np
 import torch
 
-from pursuit.algos.autograd import batch_tensors, team_batch
+from pursuit.algos.autograd import team_batch
 from pursuit.algos.learner import Learner
 from pursuit.algos.losses import critic_loss, critic_target
 from pursuit.config.run import load_run
@@ -40,9 +40,8 @@ def test_critic_target_by_hand_imddpg_1v1() -> None:
         "rew": np.array([[1.0, -1.0], [2.0, 0.5]], f),
         "term": np.array([False, True]),
     }
-    bt = batch_tensors(learner, batch)
     team = learner.teams["pursuer"]
-    b = team_batch(learner, "pursuer", bt)
+    b = team_batch(learner, "pursuer", batch)
     y = critic_target(team.critic_target, "local", b, team.idx, 0.9, None)
     scale = learner.scale["pursuer"]
     with torch.no_grad():

@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 import torch
 
-from pursuit.algos.autograd import batch_tensors, team_batch
+from pursuit.algos.autograd import team_batch
 from pursuit.algos.learner import Learner
 from pursuit.algos.losses import actor_loss, critic_target
-from pursuit.algos.networks import BatchedMLP
+from pursuit.algos.networks import BatchedMLP, NetSpec
 from pursuit.algos.perturbations import adversarial_actions, perturbation_eps, state_attack
 from pursuit.algos.views import joint_input, with_own
 from pursuit.config.run import load_run
@@ -17,7 +17,7 @@ TEAM_OF = torch.tensor([0, 0, 0, 1])
 
 
 def _critic(seed: int = 0, n: int = 3, d_in: int = 10 + 8) -> BatchedMLP:
-    return BatchedMLP(n, d_in, (32, 32), 1, generator=torch.Generator().manual_seed(seed))
+    return BatchedMLP(n, NetSpec((d_in, 32, 32, 1)), generator=torch.Generator().manual_seed(seed))
 
 
 def _setup(eps: float = 0.01, b: int = 64):
@@ -104,9 +104,8 @@ def _batch(b: int = 32, seed: int = 0) -> dict[str, np.ndarray]:
 
 
 def _actor_grads(learner: Learner, eps_on: bool) -> list[torch.Tensor]:
-    bt = batch_tensors(learner, _batch())
     team = learner.teams["pursuer"]
-    b = team_batch(learner, "pursuer", bt)
+    b = team_batch(learner, "pursuer", _batch())
     loss = actor_loss(
         team.actor, team.critic, "joint", b, team.idx, team.eps if eps_on else None, 0.0
     )
@@ -125,7 +124,7 @@ def test_adversarial_perturbation_changes_the_actor_gradient() -> None:
 def test_adversarial_perturbation_changes_the_critic_target() -> None:
     learner = _learners(adv_eps_teammates=0.5, adv_eps_opponents=0.5)
     team = learner.teams["pursuer"]
-    b = team_batch(learner, "pursuer", batch_tensors(learner, _batch()))
+    b = team_batch(learner, "pursuer", _batch())
     y_adv = critic_target(team.critic_target, "joint", b, team.idx, 0.95, team.eps)
     y_plain = critic_target(team.critic_target, "joint", b, team.idx, 0.95, None)
     assert (y_adv < y_plain + 1e-6).float().mean() > 0.9  # pushed towards lower Q'
@@ -133,7 +132,7 @@ def test_adversarial_perturbation_changes_the_critic_target() -> None:
 
 
 def test_eps_zero_is_exactly_maddpg() -> None:
-    a2 = _learners(adv_eps_teammates=0.0, adv_eps_opponents=0.0, state_attack=False)
+    a2 = _learners(adv_eps_teammates=0.0, adv_eps_opponents=0.0)
     plain = Learner(
         load_run(
             "smoke",
@@ -156,7 +155,7 @@ def test_eps_zero_is_exactly_maddpg() -> None:
 def test_state_attack_picks_lowest_q_candidate(seed: int) -> None:
     n, e, d, c = 3, 5, 15, 8
     g = torch.Generator().manual_seed(seed)
-    actor = BatchedMLP(n, d, (16,), 2, tanh_out=True, generator=g)
+    actor = BatchedMLP(n, NetSpec((d, 16, 2)), tanh_out=True, generator=g)
     critic = _critic(seed + 10, d_in=4 * d + 8)
     obs = torch.randn(n, e, d, generator=g)
     x = torch.cat([obs.transpose(0, 1).reshape(e, -1), torch.randn(e, d, generator=g)], 1)

@@ -22,7 +22,7 @@ from reliability_helpers import pursuit_cmd
 from pursuit.algos.learner import Learner
 from pursuit.cli import main
 from pursuit.config import ConfigError
-from pursuit.config.run import load_run
+from pursuit.config.run import PLAYERS, load_run
 from pursuit.env.core import SpawnError
 from pursuit.env.vector import VecEnv
 from pursuit.errors import EXIT_USAGE, NumericalError, UsageError
@@ -62,7 +62,16 @@ TOML_CASES = [
         "[learner]\ngama = 0.9",
         ["learner.gama: unknown key", "did you mean 'gamma'?"],
     ),
-    ("learner.hiden", "[learner]\nhiden = [64]", ["learner.hiden:", "did you mean 'hidden'?"]),
+    (
+        "learner.actor_hiden",
+        "[learner]\nactor_hiden = [64]",
+        ["learner.actor_hiden:", "did you mean 'actor_hidden'?"],
+    ),
+    (
+        "learner.hidden-renamed",
+        "[learner]\nhidden = [64]",
+        ["learner.hidden:", "unknown key", "actor_hidden"],
+    ),
     (
         "learner.critic_learning_rate",
         "[learner]\ncritic_learning_rate = 0.01",
@@ -128,11 +137,15 @@ TOML_CASES = [
         '[learner]\ngamma = "0.9"',
         ["learner.gamma:", "expected a number", "'0.9'"],
     ),
-    ("learner.hidden-int", "[learner]\nhidden = 64", ["learner.hidden:", "expected a list", "64"]),
     (
-        "learner.hidden-text",
-        '[learner]\nhidden = ["64"]',
-        ["learner.hidden[0]:", "expected an integer", "'64'"],
+        "learner.actor_hidden-int",
+        "[learner]\nactor_hidden = 64",
+        ["learner.actor_hidden:", "expected a list", "64"],
+    ),
+    (
+        "learner.critic_hidden-text",
+        '[learner]\ncritic_hidden = ["64"]',
+        ["learner.critic_hidden[0]:", "expected an integer", "'64'"],
     ),
     (
         "learner.scale_obs-text",
@@ -220,9 +233,9 @@ TOML_CASES = [
         ["train.keep_checkpoints:", "0", "[1, 1000]"],
     ),
     (
-        "learner.hidden-0",
-        "[learner]\nhidden = [64, 0]",
-        ["learner.hidden[1]:", "0 is out of range", "[1, 4096]"],
+        "learner.actor_hidden-0",
+        "[learner]\nactor_hidden = [64, 0]",
+        ["learner.actor_hidden[1]:", "0 is out of range", "[1, 4096]"],
     ),
     (
         "learner.attack_candidates-0",
@@ -230,9 +243,29 @@ TOML_CASES = [
         ["learner.attack_candidates:", "0", "[1, 1024]"],
     ),
     (
-        "learner.grad_clip-0",
-        "[learner]\ngrad_clip = 0.0",
-        ["learner.grad_clip:", "0.0", "(0, inf)"],
+        "learner.grad_clip_norm-0",
+        "[learner]\ngrad_clip_norm = 0.0",
+        ["learner.grad_clip_norm:", "0.0", "(0, inf)"],
+    ),
+    (
+        "learner.grad_clip-mode",
+        '[learner]\ngrad_clip = "per_agent"',
+        ["learner.grad_clip:", "'per_agent' is not one of", "'per_tensor'", "'global'"],
+    ),
+    (
+        "learner.activation",
+        '[learner]\nactivation = "gelu"',
+        ["learner.activation:", "'gelu' is not one of", "'relu'", "'leaky_relu'"],
+    ),
+    (
+        "learner.round-fused-tanh",
+        '[learner]\nround = "fused"\nactivation = "tanh"',
+        ["learner.round:", '"fused" cannot compute learner.activation', "autograd"],
+    ),
+    (
+        "learner.round-fused-layernorm",
+        '[learner]\nround = "fused"\nlayer_norm = true',
+        ["learner.round:", '"fused" cannot compute learner.layer_norm', "LayerNorm"],
     ),
     (
         "scenario.num_pursuers-0",
@@ -301,9 +334,9 @@ TOML_CASES = [
         ["train.device:", "'gpu' is not a torch device", "cpu, cuda"],
     ),
     (
-        "adversarial-local-critic",
-        'pursuers = "imddpg"\n[learner]\nadversarial = true',
-        ["pursuers:", "'imddpg' with learner.adversarial = true", "needs a joint critic"],
+        "pursuers-misspelt-variant",
+        'pursuers = "a2maddpg-as"',
+        ["pursuers:", "'a2maddpg-as' is not one of", "did you mean 'a2maddpg-sa'?"],
     ),
     # geometry that cannot be spawned
     (
@@ -547,12 +580,17 @@ def _runs(wild: bool) -> st.SearchStrategy[dict[str, Any]]:
     )
     learner = table(
         {
-            "hidden": st.lists(intg(1, 24), min_size=1, max_size=3),
+            "actor_hidden": st.lists(intg(1, 24), min_size=0, max_size=3),
+            "critic_hidden": st.lists(intg(1, 24), min_size=0, max_size=3),
+            "activation": st.sampled_from(["relu", "tanh", "elu", "leaky_relu"]),
+            "layer_norm": st.booleans(),
+            "round": st.sampled_from(["auto", "fused", "autograd"]),
+            "grad_clip": st.sampled_from(["per_tensor", "global"]),
+            "grad_clip_norm": num(0.01, 10.0),
             "actor_lr": num(1e-5, 10.0),
             "critic_lr": num(1e-5, 10.0),
             "gamma": num(0.01, 1.0),
             "tau": num(0.01, 1.0),
-            "grad_clip": num(0.01, 10.0),
             "action_reg": num(0.0, 1.0),
             "exploration_std": num(0.0, 2.0),
             "scale_obs": st.booleans(),
@@ -563,7 +601,6 @@ def _runs(wild: bool) -> st.SearchStrategy[dict[str, Any]]:
             "adv_targets": st.sampled_from(
                 ["all", "teammates", "opponents"] + (["nobody"] if wild else [])
             ),
-            "state_attack": st.booleans(),
         }
     )
     train = table(
@@ -575,9 +612,7 @@ def _runs(wild: bool) -> st.SearchStrategy[dict[str, Any]]:
             "seed": intg(0, 2**63 - 1),
         }
     )
-    players = ["imddpg", "maddpg", "a2maddpg", "greedy", "flee", "still", "random"] + (
-        ["bogus"] if wild else []
-    )
+    players = list(PLAYERS) + (["bogus"] if wild else [])
     return st.fixed_dictionaries(
         {"train": train},
         optional={

@@ -11,8 +11,9 @@ import numpy as np
 import torch
 from reliability_helpers import final_hashes, metrics, pursuit_cmd, run_config, train_argv
 
-from pursuit.algos.learner import Learner, seed63
+from pursuit.algos.learner import Learner
 from pursuit.env.rng import _GOLDEN, env_keys
+from pursuit.seeding import learner_seeds, run_seeds
 from pursuit.training.train import train
 
 ALGOS = ("imddpg", "maddpg", "a2maddpg")
@@ -56,8 +57,8 @@ def _draws_apart(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def test_env_streams_of_seeds_s_and_s_plus_1_never_overlap() -> None:
     n = 2000
     for s in (0, 1, 41, 2**40):
-        ka = env_keys(seed63(np.random.SeedSequence(s).spawn(3)[0]), n)
-        kb = env_keys(seed63(np.random.SeedSequence(s + 1).spawn(3)[0]), n)
+        ka = env_keys(run_seeds(s).env, n)
+        kb = env_keys(run_seeds(s + 1).env, n)
         # Between the runs, and between the envs of one run: > 2^32 draws apart (an episode
         # uses a few hundred, a paper-scale run a few million per env), so no env of one run
         # ever replays another's numbers.
@@ -74,11 +75,13 @@ def test_learner_generators_of_seeds_s_and_s_plus_1_share_nothing() -> None:
     seeds = {}
     learners = {}
     for s in (0, 1):
-        env_ss, buf_ss, learn_ss = np.random.SeedSequence(s).spawn(3)
-        init, noise, scripted = np.random.SeedSequence(seed63(learn_ss)).spawn(3)
-        seeds[s] = [seed63(x) for x in (env_ss, buf_ss, learn_ss, init, noise, scripted)]
-        learners[s] = Learner(run, seed=seed63(learn_ss))
-    assert len(set(seeds[0]) | set(seeds[1])) == 12  # every generator has its own seed
+        rs = run_seeds(s)
+        ls = learner_seeds(rs.learner)
+        buf = int(rs.buffer.generate_state(1, np.uint64)[0] >> np.uint64(1))
+        scripted = int(ls.scripted.generate_state(1, np.uint64)[0] >> np.uint64(1))
+        seeds[s] = [rs.env, buf, rs.learner, ls.init, ls.noise, scripted, ls.attack]
+        learners[s] = Learner(run, seed=rs.learner)
+    assert len(set(seeds[0]) | set(seeds[1])) == 14  # every generator has its own seed
     a, b = learners[0], learners[1]
     wa = a.teams["pursuer"].critic.layers[0].weight.detach()
     wb = b.teams["pursuer"].critic.layers[0].weight.detach()
@@ -86,6 +89,9 @@ def test_learner_generators_of_seeds_s_and_s_plus_1_share_nothing() -> None:
     # The exploration-noise and scripted-policy streams: 62-bit draws, no common value.
     na = torch.randint(0, 2**62, (10_000,), generator=a.noise_gen).numpy()
     nb = torch.randint(0, 2**62, (10_000,), generator=b.noise_gen).numpy()
+    assert len(np.intersect1d(na, nb)) == 0
+    na = torch.randint(0, 2**62, (10_000,), generator=a.attack_gen).numpy()
+    nb = torch.randint(0, 2**62, (10_000,), generator=b.attack_gen).numpy()
     assert len(np.intersect1d(na, nb)) == 0
     ra = a.scripted_rng.integers(0, 2**62, 10_000)
     rb = b.scripted_rng.integers(0, 2**62, 10_000)

@@ -23,7 +23,9 @@ CHANGES = [
     (["--set", "scenario.sensor_rays=7"], "scenario.sensor_rays: 5 → 7"),  # observation size
     (["--pursuers", "imddpg"], "pursuers: a2maddpg → imddpg"),
     (["--evaders", "greedy"], "evaders: maddpg → greedy"),
-    (["--set", "learner.hidden=[32, 32]"], "learner.hidden: [64, 64] → [32, 32]"),
+    (["--set", "learner.critic_hidden=[32, 32]"], "learner.critic_hidden: [64, 64] → [32, 32]"),
+    (["--set", 'learner.activation="tanh"'], "learner.activation: relu → tanh"),
+    (["--set", "learner.layer_norm=true"], "learner.layer_norm: False → True"),
     (["--set", "train.buffer_size=3000"], "train.buffer_size: 2000 → 3000"),
 ]
 

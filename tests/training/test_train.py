@@ -164,3 +164,52 @@ def test_buffer_estimate_matches_allocation() -> None:
     buf = ReplayBuffer(10_000, shapes, 4)
     est = ReplayBuffer.estimate_bytes(10_000, shapes, 4)
     assert abs(est - buf.nbytes) / buf.nbytes < 0.10
+
+
+def _collect_recording(t: Trainer, steps: int) -> list:
+    """Collect ``steps`` vec steps, returning each step's StepOut."""
+    outs = []
+    real_step = t.env.step
+
+    def step(a):
+        outs.append(real_step(a))
+        return outs[-1]
+
+    t.env.step = step  # type: ignore[method-assign]
+    for _ in range(steps):
+        t.collect()
+    t.env.step = real_step  # type: ignore[method-assign]
+    return outs
+
+
+def test_a_time_limit_is_stored_to_bootstrap_with_the_true_final_observation(
+    tmp_path: Path,
+) -> None:
+    t = Trainer(_run("maddpg"), tmp_path / "t", progress=False)
+    outs = _collect_recording(t, 50)  # T = 50: every env's first episode ends at step 50
+    last = outs[-1]
+    assert last.truncated.all() and not last.terminated.any()
+    e, n = t.env.num_envs, t.buffer.size
+    assert not t.buffer.data["term"][:n].any()  # a truncation is not a termination
+    rows = slice(n - e, n)
+    for team in ("pursuer", "evader"):
+        stored = t.buffer.data[f"next_obs_{team}"][rows]
+        np.testing.assert_array_equal(stored, last.next_obs[team])  # the true final state
+        assert not np.array_equal(stored, last.obs[team])  # not the restarted episode's
+
+
+def test_a_termination_is_stored_as_one(tmp_path: Path) -> None:
+    run = load_run(
+        "smoke",
+        overrides={
+            "pursuers": "greedy",
+            "evaders": "still",
+            "scenario": {"terminate_on_capture": True},
+            "train": SMALL,
+        },
+    )
+    t = Trainer(run, tmp_path / "c", progress=False)
+    outs = _collect_recording(t, 40)
+    term = np.concatenate([o.terminated for o in outs])
+    assert 0 < term.sum() < len(term)  # greedy pursuers catch still evaders, not at once
+    np.testing.assert_array_equal(t.buffer.data["term"][: t.buffer.size], term)

@@ -1,114 +1,91 @@
-"""The update round written with autograd over the readable losses of :mod:`losses`.
+"""The update round with autograd over the readable losses of :mod:`.losses`.
 
-This is the specification the fast round (:mod:`pursuit.algos.fused`, used by
-``Learner.update``) is tested against, as ``pursuit.env.reference`` is for the environment
-kernels: team by team, a critic step then an actor step with ``torch.optim.Adam``, per-agent
-gradient clipping, then the soft target updates. Slow (about 640 ops a round), never used for
-training.
+It computes exactly what the written-out round (:mod:`.fused`) computes, for any network
+the learner can build (any hidden sizes, activation, LayerNorm): ``learner.round =
+"autograd"`` trains with it, ``"auto"`` chooses it whenever the written-out round's
+assumptions do not hold, and the tests hold the written-out round to it. It reads the group's
+tensors directly (as autograd leaves sharing their storage), so the learner's clipping, Adam
+step and soft updates are the same for both rounds.
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
+from functools import partial
 from typing import Any
 
-import numpy as np
 import torch
 
-from pursuit.algos.learner import TEAMS, Learner
-from pursuit.algos.losses import TeamBatch, actor_loss, critic_loss, critic_target
-from pursuit.algos.networks import clip_grad_norm_per_agent, soft_update
-from pursuit.errors import NumericalError
+from pursuit.algos.losses import Batch, actor_loss, critic_loss, critic_target
+from pursuit.algos.networks import NetSpec
+from pursuit.algos.rounds import GroupRound, RoundInputs
 
 
-def batch_tensors(learner: Learner, batch: dict[str, np.ndarray]) -> dict[str, Any]:
-    """A sampled minibatch as tensors: scaled observations, every agent's target action."""
-    dev = learner.device
-    obs = {t: torch.as_tensor(batch[f"obs_{t}"], device=dev) * learner.scale[t] for t in TEAMS}
-    nxt = {t: torch.as_tensor(batch[f"next_obs_{t}"], device=dev) * learner.scale[t] for t in TEAMS}
-    with torch.no_grad():
-        next_act = []
-        for t in TEAMS:
-            if t in learner.teams:
-                a = learner.teams[t].actor_target(nxt[t].transpose(0, 1)).transpose(0, 1)
-            else:
-                a = torch.as_tensor(
-                    learner.scripted[t].act(batch[f"next_obs_{t}"]),
-                    dtype=torch.float32,
-                    device=dev,
-                )
-            next_act.append(a)
-    return {
-        "obs": obs,
-        "next_obs": nxt,
-        "x": torch.cat([obs[t].flatten(1) for t in TEAMS], dim=1),
-        "x_next": torch.cat([nxt[t].flatten(1) for t in TEAMS], dim=1),
-        "act": torch.as_tensor(batch["act"], device=dev),
-        "next_act": torch.cat(next_act, dim=1),
-        "rew": torch.as_tensor(batch["rew"], device=dev),
-        "not_term": 1.0 - torch.as_tensor(batch["term"], device=dev).float(),
-    }
+def _leaves(tensors: list[torch.Tensor]) -> list[torch.Tensor]:
+    """Autograd leaves that share the tensors' storage (the weights themselves)."""
+    return [t.detach().requires_grad_(True) for t in tensors]
 
 
-def team_batch(learner: Learner, t: str, bt: dict[str, Any]) -> TeamBatch:
-    """The part of :func:`batch_tensors`' output one team's losses read."""
-    return TeamBatch(
-        obs=bt["obs"][t],
-        next_obs=bt["next_obs"][t],
-        x=bt["x"],
-        x_next=bt["x_next"],
-        act=bt["act"],
-        next_act=bt["next_act"],
-        rew=bt["rew"][:, learner.idx[t]].T,
-        not_term=bt["not_term"],
-    )
+def _dense(grads: tuple[torch.Tensor, ...]) -> list[torch.Tensor]:
+    """Gradients laid out like their weights: autograd hands back transposed strides for
+    some, and the fused Adam step reads its tensors as dense arrays of the same layout."""
+    return [g.contiguous() for g in grads]
 
 
-class ReferenceUpdate:
-    """Autograd update rounds on a learner's own networks, with their own Adam optimisers
-    (created here with zero moments, as a fresh learner's)."""
+def _net(spec: NetSpec, params: list[torch.Tensor]) -> partial[torch.Tensor]:
+    return partial(spec.apply, params)
 
-    def __init__(self, learner: Learner) -> None:
-        self.learner = learner
-        lc = learner.run.learner
-        self.optim = {
-            t: (
-                torch.optim.Adam(team.actor.parameters(), lr=lc.actor_lr, foreach=True),
-                torch.optim.Adam(team.critic.parameters(), lr=lc.critic_lr, foreach=True),
+
+def team_batch(learner: Any, team: str, batch: dict[str, Any]) -> Batch:
+    """A sampled minibatch as team ``team``'s losses read it (its rows of its group's
+    :meth:`GroupRound.batch`), for tests and inspection. Scripted teams act on the next
+    observations, drawing from the learner's generators."""
+    g = learner.group_of[team]
+    full = g.batch(learner.round_inputs(batch))
+    sl = g.team_rows[team]
+    return replace(full, obs=full.obs[:, sl], next_obs=full.next_obs[:, sl], rew=full.rew[sl])
+
+
+class AutogradRound(GroupRound):
+    """The autograd round over one group (see the module docstring)."""
+
+    name = "autograd"
+
+    def act_target(self, xnT: torch.Tensor) -> torch.Tensor:
+        s = self.obs(xnT).transpose(1, 2)  # (G, B, D)
+        return torch.tanh(self.actor_spec.apply(self.actor_target, s)).transpose(1, 2)
+
+    def critic_target_values(self, inp: RoundInputs, gamma: float) -> torch.Tensor:
+        target = _net(self.critic_spec, self.critic_target)
+        with torch.enable_grad():
+            return critic_target(target, self.view, self.batch(inp), self.idx, gamma, self.eps)
+
+    def critic_grads(
+        self, inp: RoundInputs, gamma: float
+    ) -> tuple[torch.Tensor, list[torch.Tensor]]:
+        b = self.batch(inp)
+        y = self.critic_target_values(inp, gamma)
+        with torch.enable_grad():
+            params = _leaves(self.critic)
+            loss = critic_loss(_net(self.critic_spec, params), self.view, b, self.idx, y)
+            grads = torch.autograd.grad(loss.sum(), params)
+        return loss.detach(), _dense(grads)
+
+    def actor_grads(
+        self, inp: RoundInputs, action_reg: float
+    ) -> tuple[torch.Tensor, list[torch.Tensor]]:
+        b = self.batch(inp)
+        critic = _net(self.critic_spec, self.critic)  # a constant: only ∂/∂a flows through it
+        with torch.enable_grad():
+            params = _leaves(self.actor)
+            loss = actor_loss(
+                _net(self.actor_spec, params),
+                critic,
+                self.view,
+                b,
+                self.idx,
+                self.eps,
+                action_reg,
             )
-            for t, team in learner.teams.items()
-        }
-
-    def update(self, batch: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
-        """One round; returns per-agent losses (n,) as ``Learner.update`` does."""
-        learner = self.learner
-        lc = learner.run.learner
-        bt = batch_tensors(learner, batch)
-        stats: dict[str, torch.Tensor] = {}
-        for t, team in learner.teams.items():
-            b = team_batch(learner, t, bt)
-            eps = team.eps if team.adversarial else None
-            opt_a, opt_c = self.optim[t]
-            y = critic_target(team.critic_target, team.spec.view, b, team.idx, lc.gamma, eps)
-            lc_k = critic_loss(team.critic, team.spec.view, b, team.idx, y)
-            if not bool(torch.isfinite(lc_k).all()):
-                raise NumericalError(f"{t}/critic_loss")
-            opt_c.zero_grad(set_to_none=True)
-            lc_k.sum().backward()
-            clip_grad_norm_per_agent(list(team.critic.parameters()), lc.grad_clip)
-            opt_c.step()
-            la_k = actor_loss(
-                team.actor, team.critic, team.spec.view, b, team.idx, eps, lc.action_reg
-            )
-            if not bool(torch.isfinite(la_k).all()):
-                raise NumericalError(f"{t}/actor_loss")
-            params = list(team.actor.parameters())
-            for p, g in zip(params, torch.autograd.grad(la_k.sum(), params)):
-                p.grad = g
-            clip_grad_norm_per_agent(params, lc.grad_clip)
-            opt_a.step()
-            stats[f"{t}/critic_loss"] = lc_k.detach()
-            stats[f"{t}/actor_loss"] = la_k.detach()
-        for team in learner.teams.values():
-            soft_update(team.actor_target, team.actor, lc.tau)
-            soft_update(team.critic_target, team.critic, lc.tau)
-        return stats
+            grads = torch.autograd.grad(loss.sum(), params)
+        return loss.detach(), _dense(grads)

@@ -16,15 +16,27 @@ as one (G·H, Dz) × (Dz, B) matmul, and a critic whose input differs from z in 
 slots (its own μ_k(s_k), or the adversarial a*) gets a rank-2N correction W_1^a Δa instead
 of a second pass over z.
 
+Its assumptions — :data:`pursuit.algos.capabilities.FUSED_ASSUMPTIONS` checks them, and
+``learner.round = "auto"`` picks this round exactly when they hold:
+
+- ReLU hidden layers (activation = "relu")
+- no LayerNorm (layer_norm = false)
+- at least one hidden layer in the actor and in the critic
+- (always true in this game) a tanh output on the actor, 2-D actions, a linear critic output,
+  and critic inputs ordered as :mod:`pursuit.algos.views` builds them (z = [x; a])
+
 Everything here is a pure function of tensors; the caller holds the state.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from typing import Any
 
 import torch
+
+from pursuit.algos.perturbations import adversarial_step
+from pursuit.algos.rounds import GroupRound, RoundInputs
 
 
 class Layers(list[torch.Tensor]):
@@ -126,82 +138,34 @@ def adversarial_delta(
     """Eq 30–32 as a change of the joint action: a*_j − a_j, (G, 2N, B).
 
     grad_a (G, 2N, B): ∇_a Q_k per sample; actions (2N, B) or (G, 2N, B) the joint actions
-    it was taken at; eps (G, N) the step sizes (0 on the own slot). Each agent's 2-vector
-    is normalised per sample: a*_j = clip(a_j − ε_kj g_j / ‖g_j‖, −1, 1).
+    it was taken at; eps (G, N) the step sizes (0 on the own slot). The step itself is
+    :func:`pursuit.algos.perturbations.adversarial_step`, on (…, 2)-last views.
     """
     g, two_n, b = grad_a.shape
     n = two_n // 2
-    g4 = grad_a.view(g, n, 2, b)
-    # ‖g_j‖ as an elementwise hypot: a norm over this middle axis of size 2 is a slow
-    # reduction in torch (~100x the elementwise cost)
-    norm = torch.hypot(g4[:, :, 0], g4[:, :, 1]).clamp_min_(1e-12)
-    unit = g4 / norm.unsqueeze(2)
-    a4 = actions.reshape(-1, n, 2, b)
-    moved = torch.addcmul(a4, eps.view(g, n, 1, 1), unit, value=-1.0).clamp_(-1.0, 1.0)
-    return (moved - a4).view(g, two_n, b)
+    a4 = actions.reshape(-1, n, 2, b).transpose(2, 3)  # (·, N, B, 2) views
+    moved = adversarial_step(a4, grad_a.view(g, n, 2, b).transpose(2, 3), eps.view(g, n, 1))
+    return (moved - a4).transpose(2, 3).reshape(g, two_n, b)
 
 
 # ---------------------------------------------------------------------------------- a round
 
 
-@dataclass(frozen=True, slots=True)
-class RoundInputs:
-    """One minibatch, feature-major and scaled, as every group reads it.
+class FusedRound(GroupRound):
+    """The written-out round over one group (see the module docstring)."""
 
-    zT (Dx + 2N, B): every agent's observation stacked in agent order, then the stored joint
-    action — what joint critics read; xT (Dx, B) and aT (2N, B) are views of its two parts.
-    xnT (Dx, B) the next observations; anT (2N, B) every agent's target action at them;
-    rew (N, B); not_term (B,).
-    """
+    name = "fused"
+    actor: Layers
+    critic: Layers
+    actor_target: Layers
+    critic_target: Layers
 
-    zT: torch.Tensor
-    xT: torch.Tensor
-    xnT: torch.Tensor
-    aT: torch.Tensor
-    anT: torch.Tensor
-    rew: torch.Tensor
-    not_term: torch.Tensor
-
-
-class GroupNets:
-    """The tensors of G agents that share a layout: same observation width and critic view.
-
-    ``rows`` (first, stop) are the agents' global indices (contiguous), ``obs_rows`` their
-    rows in xT; ``eps`` (G, N) the adversarial step sizes, or None when no agent of the group
-    perturbs; N agents in the game. Networks are lists in :data:`Net` order.
-    """
-
-    def __init__(
-        self,
-        view: str,
-        rows: tuple[int, int],
-        obs_rows: tuple[int, int],
-        obs_dim: int,
-        actor: Sequence[torch.Tensor],
-        critic: Sequence[torch.Tensor],
-        actor_target: Sequence[torch.Tensor],
-        critic_target: Sequence[torch.Tensor],
-        eps: torch.Tensor | None,
-        num_agents: int,
-    ) -> None:
-        self.view, self.rows, self.obs_rows, self.obs_dim = view, rows, obs_rows, obs_dim
-        self.actor, self.critic = Layers(actor), Layers(critic)
-        self.actor_target, self.critic_target = Layers(actor_target), Layers(critic_target)
-        self.eps = eps
-        self.size = rows[1] - rows[0]
-        self.two_n = 2 * num_agents
-        dev = actor[0].device
-        self.idx = torch.arange(rows[0], rows[1], device=dev)
-        self.arange = torch.arange(self.size, device=dev)
-
-    def obs(self, xT: torch.Tensor) -> torch.Tensor:
-        """(G, D, B) the group's observations out of an (Dx, B) stack (a view)."""
-        o0, o1 = self.obs_rows
-        return xT[o0:o1].view(self.size, self.obs_dim, -1)
-
-    def own(self, aT: torch.Tensor) -> torch.Tensor:
-        """(G, 2, B) each agent's own action out of a joint (2N, B) action (a view)."""
-        return aT[2 * self.rows[0] : 2 * self.rows[1]].view(self.size, 2, -1)
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        a = self._args
+        self.actor, self.critic = Layers(a["actor"]), Layers(a["critic"])
+        self.actor_target = Layers(a["actor_target"])
+        self.critic_target = Layers(a["critic_target"])
 
     def act_target(self, xnT: torch.Tensor) -> torch.Tensor:
         """(G, 2, B) target actions μ'_k(s'_k)."""
@@ -226,11 +190,7 @@ class GroupNets:
             return wa.reshape(self.size, w.shape[1], -1, 2)[self.arange, :, self.idx]
         return w[:, :, self.obs_dim :]
 
-    # ------------------------------------------------------------------ the two losses
-    def critic_grads(
-        self, inp: RoundInputs, gamma: float
-    ) -> tuple[torch.Tensor, list[torch.Tensor]]:
-        """(G,) mean squared TD errors (Eq 14 / 27) and the critics' gradients."""
+    def critic_target_values(self, inp: RoundInputs, gamma: float) -> torch.Tensor:
         ct = self.critic_target
         zn = self.critic_in(inp.xnT, inp.anT)
         pre = first_layer(ct, zn)
@@ -241,7 +201,12 @@ class GroupNets:
             pre.baddbmm_(wa, delta)
         q_next = tail(ct, pre)[1][:, 0]  # (G, B)
         r0, r1 = self.rows
-        y = torch.addcmul(inp.rew[r0:r1], inp.not_term.unsqueeze(0), q_next, value=gamma)
+        return torch.addcmul(inp.rew[r0:r1], inp.not_term.unsqueeze(0), q_next, value=gamma)
+
+    def critic_grads(
+        self, inp: RoundInputs, gamma: float
+    ) -> tuple[torch.Tensor, list[torch.Tensor]]:
+        y = self.critic_target_values(inp, gamma)
         z = inp.zT if self.view == "joint" else self.critic_in(inp.xT, inp.aT)
         hs, q = forward(self.critic, z)
         diff = q[:, 0] - y

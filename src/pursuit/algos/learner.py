@@ -1,14 +1,16 @@
-"""Both teams' players in one game: learned teams (any of the three algorithms) or scripted.
+"""Both teams' players in one game: learned teams (any algorithm of :mod:`.variants`) or scripted.
 
-``Learner.act`` selects every agent's action (with exploration and, for A2-MADDPG, the
-state attack while training); ``Learner.update`` runs one update round — one gradient step
-per agent of every learned team on a shared minibatch, then the soft target updates.
+``Learner.act`` selects every agent's action (with exploration and, for variants that act on
+a perturbed observation, the state attack or the noise while training); ``Learner.update``
+runs one update round — one gradient step per agent of every learned team on a shared
+minibatch, then the soft target updates.
 
 Storage: the teams whose agents share a layout (observation width and critic view — both
 teams of the paper's games, whatever their algorithms, except IMDDPG against a joint
 critic) form one *group*, whose networks are single (G, …) tensors; each team's modules
 hold views of its rows, so acting, checkpoints and tests see per-team networks while the
-round (:mod:`pursuit.algos.fused`) runs over all G agents at once.
+round (:mod:`.fused` or :mod:`.autograd`, see :func:`.rounds.choose_round`) runs over all G
+agents at once.
 """
 
 from __future__ import annotations
@@ -20,27 +22,26 @@ import numpy as np
 import torch
 from torch import nn
 
-from pursuit.algos.fused import GroupNets, RoundInputs
-from pursuit.algos.networks import BatchedMLP, clip_per_agent_
+from pursuit.algos.autograd import AutogradRound
+from pursuit.algos.capabilities import choose_round
+from pursuit.algos.fused import FusedRound
+from pursuit.algos.networks import BatchedMLP, NetSpec, clip_grads_, soft_update_
 from pursuit.algos.perturbations import perturbation_eps, state_attack
+from pursuit.algos.rounds import GroupRound, RoundInputs
+from pursuit.algos.variants import VARIANTS, AlgoSpec
 from pursuit.algos.views import critic_input, critic_input_dim, with_own
-from pursuit.config import ScenarioConfig
-from pursuit.config.run import ALGOS, AlgoSpec, RunConfig
+from pursuit.config import TEAMS, ScenarioConfig
+from pursuit.config.run import RunConfig
 from pursuit.errors import NumericalError
-from pursuit.training.allocator import retain_freed_memory
+from pursuit.seeding import learner_seeds
 
-TEAMS = ("pursuer", "evader")
-
-
-def seed63(ss: np.random.SeedSequence) -> int:
-    """A non-negative 63-bit integer seed drawn from a SeedSequence."""
-    return int(ss.generate_state(1, np.uint64)[0] >> np.uint64(1))
+ROUNDS: dict[str, type[GroupRound]] = {"fused": FusedRound, "autograd": AutogradRound}
 
 
 def obs_scale(cfg: ScenarioConfig, team: str, enabled: bool = True) -> np.ndarray:
     """(D,) multipliers bringing an observation to O(1): velocities / v_max, positions and
-    relative positions / arena half-size, readings / L (SPEC §2)."""
-    dim = cfg.pursuer_obs_dim if team == "pursuer" else cfg.evader_obs_dim
+    relative positions / arena half-size, readings / L (docs/spec.md §2)."""
+    dim = cfg.obs_dim(team)
     if not enabled:
         return np.ones(dim, np.float32)
     t = getattr(cfg, team)
@@ -56,18 +57,18 @@ NETS = ("actor", "critic", "actor_target", "critic_target")
 def _share(mods: list[BatchedMLP]) -> list[torch.Tensor]:
     """Stack the same-shaped networks of several teams into one (G, …) tensor per parameter,
     and make each team's parameters views of its rows. Returns the stacked tensors in
-    :data:`pursuit.algos.fused.Net` order."""
+    :class:`pursuit.algos.networks.NetSpec` order."""
     out: list[torch.Tensor] = []
-    for i in range(len(mods[0].layers)):
-        for name in ("weight", "bias"):
-            ps = [getattr(m.layers[i], name) for m in mods]
-            stacked = torch.cat([p.detach() for p in ps]).contiguous()
-            start = 0
-            for m, p in zip(mods, ps):
-                rows = stacked[start : start + p.shape[0]]
-                setattr(m.layers[i], name, nn.Parameter(rows, requires_grad=p.requires_grad))
-                start += p.shape[0]
-            out.append(stacked)
+    for k in range(len(mods[0].slots())):
+        slots = [m.slots()[k] for m in mods]
+        ps = [getattr(mod, name) for mod, name in slots]
+        stacked = torch.cat([p.detach() for p in ps]).contiguous()
+        start = 0
+        for (mod, name), p in zip(slots, ps):
+            rows = stacked[start : start + p.shape[0]]
+            setattr(mod, name, nn.Parameter(rows, requires_grad=p.requires_grad))
+            start += p.shape[0]
+        out.append(stacked)
     return out
 
 
@@ -95,26 +96,16 @@ def _step(
         p.grad = None
 
 
-class Group(GroupNets):
-    """A :class:`GroupNets` with the teams it holds and their optimisers."""
-
-    teams: list[str]
-    team_rows: dict[str, slice]
-    opt_actor: torch.optim.Optimizer
-    opt_critic: torch.optim.Optimizer
-
-
 class TeamLearner(nn.Module):
     """Actors, critics and their targets for the n agents of one team, batched over agents."""
 
     idx: torch.Tensor  # (n,) global agent indices (a registered buffer)
-    eps: torch.Tensor  # (n, N) adversarial step sizes (a registered buffer)
+    eps: torch.Tensor  # (n, N) adversarial step sizes, 0 unless adversarial (a buffer)
 
     def __init__(
         self,
         team: str,
         algo: str,
-        spec: AlgoSpec,
         idx: np.ndarray,
         team_of: np.ndarray,
         obs_dim: int,
@@ -125,11 +116,14 @@ class TeamLearner(nn.Module):
         super().__init__()
         lc = run.learner
         n, num = len(idx), len(team_of)
-        self.team, self.algo, self.spec = team, algo, spec
+        self.team, self.algo = team, algo
+        self.spec: AlgoSpec = VARIANTS[algo]
         self.register_buffer("idx", torch.as_tensor(idx, dtype=torch.long))
-        self.actor = BatchedMLP(n, obs_dim, lc.hidden, 2, tanh_out=True, generator=gen)
-        d_c = critic_input_dim(spec.view, obs_dim, obs_dim_all, num)
-        self.critic = BatchedMLP(n, d_c, lc.hidden, 1, generator=gen)
+        a_spec = NetSpec((obs_dim, *lc.actor_hidden, 2), lc.activation, lc.layer_norm)
+        self.actor = BatchedMLP(n, a_spec, tanh_out=True, generator=gen)
+        d_c = critic_input_dim(self.spec.view, obs_dim, obs_dim_all, num)
+        c_spec = NetSpec((d_c, *lc.critic_hidden, 1), lc.activation, lc.layer_norm)
+        self.critic = BatchedMLP(n, c_spec, generator=gen)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         eps = perturbation_eps(
@@ -139,8 +133,9 @@ class TeamLearner(nn.Module):
             lc.adv_eps_opponents,
             lc.adv_targets,
         )
-        self.register_buffer("eps", eps)
-        self.adversarial = spec.adversarial
+        self.register_buffer("eps", eps if self.spec.adversarial else torch.zeros_like(eps))
+        # ε = 0 everywhere perturbs nothing: the round then skips the adversarial step.
+        self.adversarial = bool(self.eps.abs().sum() > 0)
 
 
 class Learner:
@@ -149,42 +144,34 @@ class Learner:
     def __init__(self, run: RunConfig, seed: int = 0) -> None:
         from pursuit.policies.scripted import make_scripted
 
-        retain_freed_memory()  # process-wide: see pursuit.training.allocator
         self.run = run
         cfg = run.scenario
         self.device = torch.device(run.train.device)
+        self.round, self.round_reason = choose_round(run.learner)
         self.n = {"pursuer": cfg.num_pursuers, "evader": cfg.num_evaders}
         team_of = np.array([0] * cfg.num_pursuers + [1] * cfg.num_evaders)
         first = {"pursuer": 0, "evader": cfg.num_pursuers}
         self.idx = {t: np.arange(first[t], first[t] + self.n[t]) for t in TEAMS}
-        dims = {"pursuer": cfg.pursuer_obs_dim, "evader": cfg.evader_obs_dim}
+        dims = {t: cfg.obs_dim(t) for t in TEAMS}
         d_all = sum(dims[t] * self.n[t] for t in TEAMS)
         self.scale = {
             t: torch.as_tensor(obs_scale(cfg, t, run.learner.scale_obs), device=self.device)
             for t in TEAMS
         }
-        # One generator per consumer, from independent SeedSequence children of ``seed``.
-        init_ss, noise_ss, scripted_ss = np.random.SeedSequence(int(seed)).spawn(3)
-        init_gen = torch.Generator().manual_seed(seed63(init_ss))
-        self.noise_gen = torch.Generator(device=self.device).manual_seed(seed63(noise_ss))
-        self.scripted_rng = np.random.default_rng(scripted_ss)
+        # One generator per consumer (pursuit.seeding).
+        seeds = learner_seeds(seed)
+        init_gen = torch.Generator().manual_seed(seeds.init)
+        self.noise_gen = torch.Generator(device=self.device).manual_seed(seeds.noise)
+        self.attack_gen = torch.Generator(device=self.device).manual_seed(seeds.attack)
+        self.scripted_rng = np.random.default_rng(seeds.scripted)
         self.teams: dict[str, TeamLearner] = {}
         self.scripted: dict[str, Any] = {}
         for t in TEAMS:
             player = run.player(t)
-            if player in ALGOS:
-                team = TeamLearner(
-                    t,
-                    player,
-                    run.learner.algo_spec(player),
-                    self.idx[t],
-                    team_of,
-                    dims[t],
-                    d_all,
-                    run,
-                    init_gen,
+            if player in VARIANTS:
+                self.teams[t] = TeamLearner(
+                    t, player, self.idx[t], team_of, dims[t], d_all, run, init_gen
                 ).to(self.device)
-                self.teams[t] = team
             else:
                 self.scripted[t] = make_scripted(player, t, cfg, rng=self.scripted_rng)
         # What a joint critic's input is multiplied by: observation scales, then 1 for actions.
@@ -197,14 +184,14 @@ class Learner:
         # Each team's (actor, critic) optimisers: those of its group.
         self.optim = {t: (g.opt_actor, g.opt_critic) for t, g in self.group_of.items()}
 
-    def _make_groups(self, dims: dict[str, int]) -> list[Group]:
+    def _make_groups(self, dims: dict[str, int]) -> list[GroupRound]:
         lc, num = self.run.learner, sum(self.n.values())
         by_layout: dict[tuple[str, int], list[str]] = {}
         for t, team in self.teams.items():  # in TEAMS order: a group's rows are contiguous
             by_layout.setdefault((team.spec.view, dims[t]), []).append(t)
         obs_start = {"pursuer": 0, "evader": dims["pursuer"] * self.n["pursuer"]}
-        groups: list[Group] = []
-        for (view, d), teams in by_layout.items():
+        groups: list[GroupRound] = []
+        for (_, d), teams in by_layout.items():
             members = [self.teams[t] for t in teams]
             nets = {k: _share([getattr(m, k) for m in members]) for k in NETS}
             eps: torch.Tensor | None = None
@@ -215,7 +202,17 @@ class Learner:
             first, last = teams[0], teams[-1]
             rows = (int(self.idx[first][0]), int(self.idx[last][-1]) + 1)
             obs_rows = (obs_start[first], obs_start[last] + d * self.n[last])
-            g = Group(view, rows, obs_rows, d, eps=eps, num_agents=num, **nets)
+            g = ROUNDS[self.round](
+                members[0].spec.view,
+                rows,
+                obs_rows,
+                d,
+                eps=eps,
+                num_agents=num,
+                actor_spec=members[0].actor.spec,
+                critic_spec=members[0].critic.spec,
+                **nets,
+            )
             g.teams = teams
             g.team_rows = {
                 t: slice(int(self.idx[t][0]) - rows[0], int(self.idx[t][-1]) + 1 - rows[0])
@@ -234,8 +231,9 @@ class Learner:
     def act(self, obs: dict[str, np.ndarray], explore: bool = False) -> np.ndarray:
         """(E, N, 2) force commands for observations {team: (E, n, D)} in the paper's units.
 
-        ``explore``: training-time behaviour — Gaussian exploration noise and, for teams
-        with the state attack, Algorithm 1's candidate that minimises Q'.
+        ``explore``: training-time behaviour — Gaussian exploration noise and, for variants
+        that act on a perturbed observation, Algorithm 1's lowest-Q' candidate or one noisy
+        copy (σ_s = ``learner.attack_std``; σ_s = 0 leaves the observation as it is).
         """
         s = self._scaled(obs)
         acts: dict[str, torch.Tensor] = {}
@@ -247,21 +245,26 @@ class Learner:
                     self.scripted[t].act(obs[t]), dtype=torch.float32, device=self.device
                 )
         if explore:
+            lc = self.run.learner
             clean = torch.cat([acts["pursuer"], acts["evader"]], dim=1)
             x = torch.cat([s["pursuer"].flatten(1), s["evader"].flatten(1)], dim=1)
             for t, team in self.teams.items():
-                if team.spec.state_attack:
+                if team.spec.acting == "state_attack" and lc.attack_std > 0:
                     acts[t] = self._attacked_actions(team, s[t], x, clean)
-            sigma = self.run.learner.exploration_std
+                elif team.spec.acting == "obs_noise" and lc.attack_std > 0:
+                    noise = torch.randn(s[t].shape, generator=self.attack_gen, device=self.device)
+                    noisy = s[t] + lc.attack_std * noise
+                    acts[t] = team.actor(noisy.transpose(0, 1)).transpose(0, 1)
             for t in self.teams:
                 noise = torch.randn(acts[t].shape, generator=self.noise_gen, device=self.device)
-                acts[t] = (acts[t] + sigma * noise).clamp(-1.0, 1.0)
+                acts[t] = (acts[t] + lc.exploration_std * noise).clamp(-1.0, 1.0)
         return torch.cat([acts["pursuer"], acts["evader"]], dim=1).cpu().numpy()
 
     def _attacked_actions(
         self, team: TeamLearner, s_team: torch.Tensor, x: torch.Tensor, clean: torch.Tensor
     ) -> torch.Tensor:
-        """Algorithm 1 for a team: (E, n, 2) actions of the lowest-Q' observation candidates."""
+        """Algorithm 1 for a team: (E, n, 2) actions of the lowest-Q' observation candidates,
+        each scored with every other agent's action at its clean value."""
         lc = self.run.learner
         n, e = s_team.shape[1], s_team.shape[0]
 
@@ -277,7 +280,7 @@ class Learner:
             s_team.transpose(0, 1),
             lc.attack_candidates,
             lc.attack_std,
-            self.noise_gen,
+            self.attack_gen,
         )
         return chosen.transpose(0, 1)
 
@@ -326,7 +329,7 @@ class Learner:
         )
 
     @staticmethod
-    def _check(g: Group, loss: torch.Tensor, norms: torch.Tensor, what: str) -> None:
+    def _check(g: GroupRound, loss: torch.Tensor, norms: torch.Tensor, what: str) -> None:
         """Stop before a non-finite loss or gradient reaches any weight (one host sync)."""
         if not bool(torch.isfinite(loss.sum() + norms.sum())):
             for t, sl in g.team_rows.items():
@@ -343,17 +346,19 @@ class Learner:
         losses: dict[str, torch.Tensor] = {}
         for g in self.groups:
             loss_c, grads = g.critic_grads(inp, lc.gamma)
-            self._check(g, loss_c, clip_per_agent_(grads, lc.grad_clip), "critic_loss")
+            norms = clip_grads_(grads, lc.grad_clip_norm, lc.grad_clip)
+            self._check(g, loss_c, norms, "critic_loss")
             _step(g.opt_critic, g.critic, grads)
             loss_a, grads = g.actor_grads(inp, lc.action_reg)
-            self._check(g, loss_a, clip_per_agent_(grads, lc.grad_clip), "actor_loss")
+            norms = clip_grads_(grads, lc.grad_clip_norm, lc.grad_clip)
+            self._check(g, loss_a, norms, "actor_loss")
             _step(g.opt_actor, g.actor, grads)
             for t, sl in g.team_rows.items():
                 losses[f"{t}/critic_loss"] = loss_c[sl]
                 losses[f"{t}/actor_loss"] = loss_a[sl]
         for g in self.groups:
-            torch._foreach_lerp_(g.actor_target, g.actor, lc.tau)
-            torch._foreach_lerp_(g.critic_target, g.critic, lc.tau)
+            soft_update_(g.actor_target, g.actor, lc.tau)
+            soft_update_(g.critic_target, g.critic, lc.tau)
         return {
             f"{t}/{k}": losses[f"{t}/{k}"]
             for t in self.teams
@@ -383,6 +388,7 @@ class Learner:
         """Every tensor and generator of the learner, per team (copies, not views)."""
         out: dict[str, Any] = {
             "noise_gen": self.noise_gen.get_state(),
+            "attack_gen": self.attack_gen.get_state(),
             "scripted_rng": self.scripted_rng.bit_generator.state,
         }
         for t, team in self.teams.items():
@@ -395,6 +401,7 @@ class Learner:
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.noise_gen.set_state(state["noise_gen"])
+        self.attack_gen.set_state(state["attack_gen"])
         self.scripted_rng.bit_generator.state = state["scripted_rng"]
         for t, team in self.teams.items():
             team.load_state_dict(state[t]["nets"])

@@ -1,25 +1,32 @@
-"""One critic loss (Eq 14/27 with the target of Eq 15/28) and one actor loss (Eq 16 /
-Algorithm 2 line 15), shared by all three algorithms; the variant enters through the view
-and the optional adversarial perturbation."""
+"""The losses of every algorithm, written readably for autograd: one critic target (Eq 15 /
+Eq 28), one critic loss (Eq 14 / Eq 27) and one actor loss (Eq 16 / Algorithm 2 line 15).
+
+The variant enters only through the critic's view (:mod:`.views`) and the optional
+adversarial step sizes ``eps`` (:func:`.perturbations.adversarial_actions`). Shapes: a group
+of G agents (global indices ``idx``) among N agents, a minibatch of B samples; networks are
+callables on agent-major inputs, (G, B, in) → (G, B, out).
+"""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import torch
 
-from pursuit.algos.networks import BatchedMLP
 from pursuit.algos.perturbations import adversarial_actions
 from pursuit.algos.views import View, critic_input, with_own
 
+Net = Callable[[torch.Tensor], torch.Tensor]
+
 
 @dataclass
-class TeamBatch:
-    """A minibatch as seen by one team of n agents (indices ``idx`` among N).
+class Batch:
+    """A minibatch as one group sees it (scaled observations).
 
-    obs (B, n, D) and next_obs: the team's scaled observations; x, x_next (B, Dx): every
-    agent's scaled observation concatenated; act (B, N, 2) the stored joint action;
-    next_act (B, N, 2) every agent's target action μ'_j(s'_j); rew (n, B); not_term (B,).
+    obs, next_obs (B, G, D): the group's observations; x, x_next (B, Dx): every agent's
+    observations concatenated in agent order; act (B, N, 2) the stored joint action;
+    next_act (B, N, 2) every agent's target action μ'_j(s'_j); rew (G, B); not_term (B,).
     """
 
     obs: torch.Tensor
@@ -33,20 +40,14 @@ class TeamBatch:
 
 
 def critic_target(
-    critic_t: BatchedMLP,
-    view: View,
-    b: TeamBatch,
-    idx: torch.Tensor,
-    gamma: float,
-    eps: torch.Tensor | None,
+    critic_t: Net, view: View, b: Batch, idx: torch.Tensor, gamma: float, eps: torch.Tensor | None
 ) -> torch.Tensor:
-    """(n, B) y_k = r_k + γ (1 − term) Q'_k(x', a*), Eq 15 / Eq 28.
+    """(G, B) y_k = r_k + γ (1 − term) Q'_k(x', a*), Eq 15 / Eq 28.
 
-    a* = the target actions, with the other agents' moved down Q'_k's gradient when
-    ``eps`` is given (adversarial learning, Eq 30–32).
+    a* = the target actions, with the other agents' moved down Q'_k's gradient when ``eps``
+    is given (adversarial learning, Eq 30–32).
     """
-    n = idx.shape[0]
-    A = b.next_act.unsqueeze(0).expand(n, -1, -1, -1)
+    A = b.next_act.unsqueeze(0).expand(idx.shape[0], -1, -1, -1)
 
     def q_next(a: torch.Tensor) -> torch.Tensor:
         return critic_t(critic_input(view, b.next_obs, b.x_next, a, idx))
@@ -58,34 +59,33 @@ def critic_target(
 
 
 def critic_loss(
-    critic: BatchedMLP, view: View, b: TeamBatch, idx: torch.Tensor, y: torch.Tensor
+    critic: Net, view: View, b: Batch, idx: torch.Tensor, y: torch.Tensor
 ) -> torch.Tensor:
-    """(n,) per-agent mean squared TD error, Eq 14 / Eq 27, at the stored actions."""
-    n = idx.shape[0]
-    A = b.act.unsqueeze(0).expand(n, -1, -1, -1)
+    """(G,) per-agent mean squared TD error, Eq 14 / Eq 27, at the stored actions."""
+    A = b.act.unsqueeze(0).expand(idx.shape[0], -1, -1, -1)
     q = critic(critic_input(view, b.obs, b.x, A, idx)).squeeze(-1)
     return (y - q).pow(2).mean(dim=1)
 
 
 def actor_loss(
-    actor: BatchedMLP,
-    critic: BatchedMLP,
+    actor_pre: Net,
+    critic: Net,
     view: View,
-    b: TeamBatch,
+    b: Batch,
     idx: torch.Tensor,
     eps: torch.Tensor | None,
     action_reg: float,
 ) -> torch.Tensor:
-    """(n,) per-agent −Q_k(x, a) with a_k = μ_k(s_k) and the others' stored actions.
+    """(G,) per-agent −Q_k(x, a) with a_k = μ_k(s_k) = tanh(actor_pre) and the others' stored
+    actions.
 
     With ``eps``, the others' actions are first moved down ∇_{a_j} Q_k at (x, a) — the
     perturbation of Algorithm 2 line 15 — while a_k stays unperturbed and differentiable.
     ``action_reg`` penalises the pre-tanh output (openai/maddpg's regulariser).
     """
-    n = idx.shape[0]
-    pre = actor.pre_activation(b.obs.transpose(0, 1))  # (n, B, 2)
+    pre = actor_pre(b.obs.transpose(0, 1))  # (G, B, 2)
     mu = torch.tanh(pre)
-    A = b.act.unsqueeze(0).expand(n, -1, -1, -1)
+    A = b.act.unsqueeze(0).expand(idx.shape[0], -1, -1, -1)
 
     def q(a: torch.Tensor) -> torch.Tensor:
         return critic(critic_input(view, b.obs, b.x, a, idx))

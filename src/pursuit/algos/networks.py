@@ -1,17 +1,61 @@
-"""Networks batched over agents: one weight tensor (N, out, in) and one bias (N, out) per layer.
+"""Networks batched over agents, and the two in-place updates every round applies to them.
 
-All N agents' MLPs run as one batched matmul (``torch.baddbmm``): no Python loop over
-agents. Agent n's slice is exactly an ordinary ``nn.Linear`` stack (same layout, same init).
-The update round (:mod:`pursuit.algos.fused`) reads these tensors directly.
+A network of N agents is one list of tensors with the agent axis first,
+``[W_1, b_1, (γ_1, β_1), …, W_L, b_L]``: W_l (N, out, in) and b_l (N, out) as ``nn.Linear``
+stores them, and, with ``layer_norm``, a LayerNorm gain and bias (N, out) after each hidden
+affine map. :class:`NetSpec` applies such a list to (N, B, in) inputs; :class:`BatchedMLP` is
+the module that owns one. All N agents run as batched matmuls (``torch.baddbmm``): no Python
+loop over agents, and agent n's slice is exactly an ordinary MLP (same layout, same init).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 
 import torch
+import torch.nn.functional as F
 from torch import nn
+
+ACTIVATIONS: dict[str, Callable[[torch.Tensor], torch.Tensor]] = {
+    "relu": torch.relu,
+    "tanh": torch.tanh,
+    "elu": F.elu,
+    "leaky_relu": F.leaky_relu,
+}
+
+
+@dataclass(frozen=True)
+class NetSpec:
+    """The shape of an MLP: widths ``sizes`` = (in, hidden…, out), the hidden nonlinearity,
+    and whether each hidden layer's affine map is followed by a LayerNorm (then the
+    nonlinearity). The output layer is affine; a tanh on it is the caller's."""
+
+    sizes: tuple[int, ...]
+    activation: str = "relu"
+    layer_norm: bool = False
+
+    @property
+    def num_layers(self) -> int:
+        return len(self.sizes) - 1
+
+    def apply(self, params: Sequence[torch.Tensor], x: torch.Tensor) -> torch.Tensor:
+        """(N, B, in) → (N, B, out), the output layer's pre-activation."""
+        act = ACTIVATIONS[self.activation]
+        k = 0
+        for layer in range(self.num_layers):
+            w, b = params[k], params[k + 1]
+            x = torch.baddbmm(b.unsqueeze(1), x, w.transpose(1, 2))
+            k += 2
+            if layer < self.num_layers - 1:
+                if self.layer_norm:
+                    g, beta = params[k], params[k + 1]
+                    x = F.layer_norm(x, x.shape[-1:])
+                    x = torch.addcmul(beta.unsqueeze(1), x, g.unsqueeze(1))
+                    k += 2
+                x = act(x)
+        return x
 
 
 class BatchedLinear(nn.Module):
@@ -34,56 +78,85 @@ class BatchedLinear(nn.Module):
         return torch.baddbmm(self.bias.unsqueeze(1), x, self.weight.transpose(1, 2))
 
 
+class BatchedLayerNorm(nn.Module):
+    """N LayerNorms' affine parameters, gain (N, d) = 1 and bias (N, d) = 0 at init."""
+
+    def __init__(self, n: int, d: int) -> None:
+        super().__init__()
+        self.weight = nn.Parameter(torch.ones(n, d))
+        self.bias = nn.Parameter(torch.zeros(n, d))
+
+
 class BatchedMLP(nn.Module):
-    """N MLPs in → hidden… → out with ReLU between layers and an optional tanh output."""
+    """N MLPs of one :class:`NetSpec`, with an optional tanh on the output."""
 
     def __init__(
         self,
         n: int,
-        d_in: int,
-        hidden: Sequence[int],
-        d_out: int,
+        spec: NetSpec,
         tanh_out: bool = False,
         generator: torch.Generator | None = None,
     ) -> None:
         super().__init__()
-        dims = [d_in, *hidden, d_out]
+        dims = spec.sizes
         self.layers = nn.ModuleList(
             BatchedLinear(n, a, b, generator) for a, b in zip(dims[:-1], dims[1:])
         )
-        self.n, self.d_in, self.d_out, self.tanh_out = n, d_in, d_out, tanh_out
+        self.norms = nn.ModuleList(
+            BatchedLayerNorm(n, d) for d in (dims[1:-1] if spec.layer_norm else ())
+        )
+        self.n, self.spec, self.tanh_out = n, spec, tanh_out
+        self.d_in, self.d_out = dims[0], dims[-1]
+
+    def slots(self) -> list[tuple[nn.Module, str]]:
+        """(module, attribute) of every tensor, in the :class:`NetSpec` order."""
+        out: list[tuple[nn.Module, str]] = []
+        for i, layer in enumerate(self.layers):
+            out += [(layer, "weight"), (layer, "bias")]
+            if i < len(self.norms):
+                out += [(self.norms[i], "weight"), (self.norms[i], "bias")]
+        return out
+
+    def tensors(self) -> list[torch.Tensor]:
+        """The network's tensors in :class:`NetSpec` order."""
+        return [getattr(m, name) for m, name in self.slots()]
 
     def pre_activation(self, x: torch.Tensor) -> torch.Tensor:
         """(N, B, in) → (N, B, out), before the output nonlinearity."""
-        for layer in self.layers[:-1]:
-            x = torch.relu(layer(x))
-        return self.layers[-1](x)
+        return self.spec.apply(self.tensors(), x)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         y = self.pre_activation(x)
         return torch.tanh(y) if self.tanh_out else y
 
 
-def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
-    """Eq 13: θ' ← τ θ + (1 − τ) θ', in place on every parameter."""
+# ------------------------------------------------------------------ in-place updates
+def soft_update_(
+    targets: Sequence[torch.Tensor], sources: Sequence[torch.Tensor], tau: float
+) -> None:
+    """Eq 13: θ' ← τ θ + (1 − τ) θ', in place on every target tensor."""
     with torch.no_grad():
-        t_params: list[torch.Tensor] = list(target.parameters())
-        s_params: list[torch.Tensor] = list(source.parameters())
-        torch._foreach_lerp_(t_params, s_params, tau)
+        torch._foreach_lerp_(list(targets), list(sources), tau)
 
 
-def clip_per_agent_(grads: Sequence[torch.Tensor], max_norm: float) -> torch.Tensor:
-    """Scale each agent's gradient (over all its tensors) to norm ≤ ``max_norm``, in place
-    (openai/maddpg clips per network). Every tensor has the agent axis first; returns the
-    (N,) norms before clipping."""
+def clip_grads_(grads: Sequence[torch.Tensor], max_norm: float, mode: str) -> torch.Tensor:
+    """Clip each agent's gradients in place; returns each agent's total norm before (N,).
+
+    Every tensor has the agent axis first. ``per_tensor`` scales each tensor of each agent to
+    norm ≤ ``max_norm`` on its own, as TensorFlow's ``clip_by_norm`` (t · c / max(‖t‖, c)) in
+    openai/maddpg, which clips every variable separately; ``global`` scales all of an agent's
+    tensors together by one factor (torch's ``clip_grad_norm_`` per agent network).
+    """
     n = grads[0].shape[0]
     per = torch.stack([torch.linalg.vector_norm(t.reshape(n, -1), dim=1) for t in grads])
-    norms = torch.linalg.vector_norm(per, dim=0)
-    scale = (max_norm / (norms + 1e-6)).clamp_(max=1.0)
-    torch._foreach_mul_(list(grads), [scale.view(n, *([1] * (t.dim() - 1))) for t in grads])
-    return norms
-
-
-def clip_grad_norm_per_agent(params: Sequence[torch.Tensor], max_norm: float) -> torch.Tensor:
-    """:func:`clip_per_agent_` on the parameters' ``.grad``; returns the (N,) norms."""
-    return clip_per_agent_([p.grad for p in params if p.grad is not None], max_norm)
+    total = torch.linalg.vector_norm(per, dim=0)  # (N,)
+    if mode == "per_tensor":
+        scale = max_norm / per.clamp_min(max_norm)  # (T, N)
+        factors = [scale[k].view(n, *([1] * (t.dim() - 1))) for k, t in enumerate(grads)]
+    elif mode == "global":
+        s = (max_norm / (total + 1e-6)).clamp_(max=1.0)
+        factors = [s.view(n, *([1] * (t.dim() - 1))) for t in grads]
+    else:
+        raise ValueError(f"grad_clip mode {mode!r}: expected 'per_tensor' or 'global'")
+    torch._foreach_mul_(list(grads), factors)
+    return total

@@ -30,22 +30,33 @@ def perturbation_eps(
     return eps
 
 
+def adversarial_step(a: torch.Tensor, g: torch.Tensor, eps: torch.Tensor) -> torch.Tensor:
+    """Eq 30–32 with Eq 7's normalisation: a*_j = clip(a_j − ε_j g_j / ‖g_j‖₂, −1, 1).
+
+    The one implementation of the adversarial step, used by both update rounds. ``a`` and
+    ``g`` (…, 2): actions and ∇_a Q, each agent's (x, y) pair on the last axis, one per sample
+    (so each sample's gradient is normalised on its own); ``eps`` broadcasts to ``a[..., 0]``
+    (0 leaves a slot unchanged). ‖g_j‖ is an elementwise hypot: a norm over an axis of size 2
+    is a slow reduction in torch.
+    """
+    norm = torch.hypot(g[..., 0], g[..., 1]).clamp_min(1e-12)
+    unit = g / norm.unsqueeze(-1)
+    return torch.addcmul(a, eps.unsqueeze(-1), unit, value=-1.0).clamp_(-1.0, 1.0)
+
+
 def adversarial_actions(
     q_fn: Callable[[torch.Tensor], torch.Tensor], A: torch.Tensor, eps: torch.Tensor
 ) -> torch.Tensor:
-    """Eq 30–32 with Eq 7's normalisation: a*_j = clip(a_j − ε g_j / ‖g_j‖₂, −1, 1).
+    """:func:`adversarial_step` with g_j = ∇_{a_j} Q_k taken by autograd.
 
-    q_fn maps joint actions A (n, B, N, 2) to Q (n, B, 1) — critic k scores A[k].
-    g_j = ∇_{a_j} Q_k, taken per sample (Q summed over samples separates them) and
-    normalised per sample and per agent. eps (n, N) from :func:`perturbation_eps`.
-    Returns a detached (n, B, N, 2) tensor; slots with ε = 0 are returned unchanged.
+    q_fn maps joint actions A (n, B, N, 2) to Q (n, B, 1) — critic k scores A[k]; Q summed
+    over samples separates each sample's gradient. eps (n, N) from :func:`perturbation_eps`.
+    Returns a detached (n, B, N, 2) tensor.
     """
     a = A.detach().requires_grad_(True)
     with torch.enable_grad():
         (g,) = torch.autograd.grad(q_fn(a).sum(), a)
-    unit = g / g.norm(dim=-1, keepdim=True).clamp_min(1e-12)
-    eta = -eps[:, None, :, None] * unit
-    return (a.detach() + eta).clamp(-1.0, 1.0)
+    return adversarial_step(a.detach(), g, eps[:, None, :])
 
 
 def state_attack(

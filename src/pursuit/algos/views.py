@@ -8,11 +8,9 @@ actor's μ_i(s_i), or an adversarial perturbation).
 
 from __future__ import annotations
 
-from typing import Literal
-
 import torch
 
-View = Literal["local", "joint"]
+from pursuit.algos.variants import View
 
 
 def local_input(obs_team: torch.Tensor, A: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:

@@ -6,7 +6,14 @@ Every value is checked once, when the config is built. A bad value raises
 unknown key names the nearest valid one. The CLI turns a ``ConfigError`` into exit code 2.
 """
 
-from pursuit.config.scenario import RewardConfig, ScenarioConfig, TeamConfig, load_scenario
+from pursuit.config.scenario import (
+    TEAMS,
+    RewardConfig,
+    ScenarioConfig,
+    Team,
+    TeamConfig,
+    load_scenario,
+)
 from pursuit.config.schema import (
     NONNEG,
     POSITIVE,
@@ -26,11 +33,13 @@ from pursuit.errors import ConfigError
 __all__ = [
     "NONNEG",
     "POSITIVE",
+    "TEAMS",
     "UNIT_OPEN_CLOSED",
     "Bound",
     "ConfigError",
     "RewardConfig",
     "ScenarioConfig",
+    "Team",
     "TeamConfig",
     "build",
     "check_bound",

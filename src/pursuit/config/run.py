@@ -1,4 +1,4 @@
-"""Learner, training and run configuration (SPEC §4, Table 2), frozen and validated.
+"""Learner, training and run configuration (docs/spec.md §4, Table 2), frozen and validated.
 
 A run is one scenario, one player per team (a learner or a scripted policy), the learner
 hyper-parameters shared by both teams, and the training schedule. ``RunConfig`` loads from
@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
+from pursuit.algos.variants import ALGOS
 from pursuit.config.scenario import ScenarioConfig, load_scenario
 from pursuit.config.schema import (
     POSITIVE,
@@ -26,62 +27,49 @@ from pursuit.config.schema import (
     spec,
 )
 from pursuit.errors import ConfigError
+from pursuit.policies.scripted import SCRIPTED
 
-Algo = Literal["imddpg", "maddpg", "a2maddpg"]
-Player = Literal["imddpg", "maddpg", "a2maddpg", "greedy", "flee", "still", "random"]
-ALGOS: tuple[str, ...] = ("imddpg", "maddpg", "a2maddpg")
-SCRIPTED: tuple[str, ...] = ("greedy", "flee", "still", "random")
-
-
-@dataclass(frozen=True)
-class AlgoSpec:
-    """An algorithm as a composition: what the critic sees, and which A2 parts are on."""
-
-    view: Literal["local", "joint"]
-    state_attack: bool
-    adversarial: bool
-
-
-ALGO_SPECS: Mapping[str, AlgoSpec] = {
-    "imddpg": AlgoSpec("local", False, False),
-    "maddpg": AlgoSpec("joint", False, False),
-    "a2maddpg": AlgoSpec("joint", True, True),
-}
+#: Everything that can play a team: a learning algorithm or a scripted policy.
+PLAYERS: tuple[str, ...] = ALGOS + SCRIPTED
 
 
 @dataclass(frozen=True)
 class LearnerConfig:
-    """Hyper-parameters of every learned team (Table 2 and SPEC §4)."""
+    """Hyper-parameters of every learned team (Table 2 and docs/spec.md §4)."""
 
-    hidden: tuple[int, ...] = spec(
-        (64, 64), Bound(1, 4096), "hidden layer widths, actor and critic"
+    actor_hidden: tuple[int, ...] = spec((64, 64), Bound(1, 4096), "actor hidden layer widths")
+    critic_hidden: tuple[int, ...] = spec((64, 64), Bound(1, 4096), "critic hidden layer widths")
+    activation: Literal["relu", "tanh", "elu", "leaky_relu"] = spec(
+        "relu", None, "nonlinearity of the hidden layers"
+    )
+    layer_norm: bool = spec(False, None, "LayerNorm after each hidden layer's affine map")
+    round: Literal["auto", "fused", "autograd"] = spec(
+        "auto", None, "update round: fused (written out), autograd, or auto (fused if it can)"
     )
     actor_lr: float = spec(0.01, Bound(0.0, 10.0, lo_open=True), "Adam learning rate, actor")
     critic_lr: float = spec(0.01, Bound(0.0, 10.0, lo_open=True), "Adam learning rate, critic")
     gamma: float = spec(0.95, UNIT_OPEN_CLOSED, "discount factor γ")
     tau: float = spec(0.01, UNIT_OPEN_CLOSED, "soft target update rate τ")
-    grad_clip: float = spec(0.5, POSITIVE, "gradient-norm clip per agent network")
+    grad_clip: Literal["per_tensor", "global"] = spec(
+        "per_tensor", None, "clip each parameter tensor (openai/maddpg) or each agent's network"
+    )
+    grad_clip_norm: float = spec(0.5, POSITIVE, "gradient-norm bound of the clip")
     action_reg: float = spec(1e-3, Bound(0.0, None), "penalty on the actor's pre-tanh output²")
     exploration_std: float = spec(0.1, Bound(0.0, None), "Gaussian action noise σ")
     scale_obs: bool = spec(True, None, "scale observations by arena half-size, v_max and L")
     attack_candidates: int = spec(8, Bound(1, 1024), "state attack: noisy copies N_a")
-    attack_std: float = spec(0.05, Bound(0.0, None), "state attack: σ_s in scaled units")
+    attack_std: float = spec(0.05, Bound(0.0, None), "state attack (and obs noise): σ_s, scaled")
     adv_eps_teammates: float = spec(0.01, Bound(0.0, None), "adversarial step ε for teammates")
     adv_eps_opponents: float = spec(0.01, Bound(0.0, None), "adversarial step ε for opponents")
     adv_targets: Literal["all", "teammates", "opponents"] = spec("all", None, "whom to perturb")
-    state_attack: bool | None = spec(None, None, "override the algorithm's state attack")
-    adversarial: bool | None = spec(None, None, "override the algorithm's adversarial learning")
 
-    def algo_spec(self, algo: str) -> AlgoSpec:
-        """The algorithm's composition, with this config's overrides applied."""
-        base = ALGO_SPECS[algo]
-        sa = base.state_attack if self.state_attack is None else self.state_attack
-        adv = base.adversarial if self.adversarial is None else self.adversarial
-        if adv and base.view == "local":
-            raise ConfigError(
-                "learner.adversarial", f"needs a joint critic; {algo} has a local one"
-            )
-        return AlgoSpec(base.view, sa, adv)
+    def __post_init__(self) -> None:
+        from pursuit.algos.capabilities import choose_round
+
+        try:
+            choose_round(self)  # refuses round = "fused" for a network it cannot compute
+        except ConfigError as exc:
+            raise ConfigError(exc.path.removeprefix("learner."), exc.message) from None
 
 
 @dataclass(frozen=True)
@@ -124,21 +112,12 @@ class RunConfig:
     """One training run: world, players, learner, schedule."""
 
     scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
-    pursuers: Player = spec("maddpg", None, "algorithm or scripted policy of the pursuers")
-    evaders: Player = spec("maddpg", None, "algorithm or scripted policy of the evaders")
+    pursuers: str = spec("maddpg", None, "algorithm or scripted policy", choices=PLAYERS)
+    evaders: str = spec("maddpg", None, "algorithm or scripted policy", choices=PLAYERS)
     learner: LearnerConfig = field(default_factory=LearnerConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
 
     def __post_init__(self) -> None:
-        for team in ("pursuers", "evaders"):
-            algo = getattr(self, team)
-            if algo in ALGOS:
-                try:
-                    self.learner.algo_spec(algo)
-                except ConfigError as exc:
-                    raise ConfigError(
-                        team, f"{algo!r} with {exc.path} = true: {exc.message}"
-                    ) from None
         warm = self.warmup
         if warm > self.train.buffer_size:
             raise ConfigError(

@@ -11,7 +11,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, get_args
 
 from pursuit.config.schema import (
     NONNEG,
@@ -26,6 +26,10 @@ from pursuit.config.schema import (
     spec,
 )
 from pursuit.errors import ConfigError
+
+Team = Literal["pursuer", "evader"]
+#: The two teams, in agent order (pursuers first): the one source of the team names.
+TEAMS: tuple[str, ...] = get_args(Team)
 
 
 # --------------------------------------------------------------------------- scenario
@@ -162,15 +166,23 @@ class ScenarioConfig:
             f"evader_{j}" for j in range(self.num_evaders)
         )
 
+    def team_size(self, team: str) -> int:
+        return self.num_pursuers if team == "pursuer" else self.num_evaders
+
+    def obs_dim(self, team: str) -> int:
+        """Eq 19 / Eq 20, the one formula of an observation's size: own [vx, vy, x, y], the
+        teammates' relative positions, the opponents' relative positions, the ray readings."""
+        own = self.team_size(team)
+        other = self.num_agents - own
+        return 4 + 2 * (own - 1) + 2 * other + self.sensor_rays
+
     @property
     def pursuer_obs_dim(self) -> int:
-        """Eq 19: own [vx, vy, x, y] + other pursuers + evaders (relative) + rays."""
-        return 4 + 2 * (self.num_pursuers - 1) + 2 * self.num_evaders + self.sensor_rays
+        return self.obs_dim("pursuer")
 
     @property
     def evader_obs_dim(self) -> int:
-        """Eq 20: own [vx, vy, x, y] + other evaders + pursuers (relative) + rays."""
-        return 4 + 2 * (self.num_evaders - 1) + 2 * self.num_pursuers + self.sensor_rays
+        return self.obs_dim("evader")
 
 
 def load_scenario(

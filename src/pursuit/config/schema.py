@@ -53,9 +53,15 @@ NONNEG = Bound(0.0, None)
 UNIT_OPEN_CLOSED = Bound(0.0, 1.0, lo_open=True)
 
 
-def spec(default: Any = dataclasses.MISSING, bound: Bound | None = None, doc: str = "") -> Any:
-    """A dataclass field with a numeric bound and a one-line description."""
-    meta = {"bound": bound, "doc": doc}
+def spec(
+    default: Any = dataclasses.MISSING,
+    bound: Bound | None = None,
+    doc: str = "",
+    choices: tuple[str, ...] | None = None,
+) -> Any:
+    """A dataclass field with a numeric bound (or allowed ``choices``) and a one-line
+    description."""
+    meta = {"bound": bound, "doc": doc, "choices": choices}
     if isinstance(default, (list, dict)):
         raise TypeError("use immutable defaults")
     return field(default=default, metadata=meta)
@@ -67,6 +73,15 @@ def check_bound(path: str, value: float, bound: Bound | None) -> None:
         raise ConfigError(path, f"{value} is not a finite number{allowed}")
     if bound is not None and not bound.contains(value):
         raise ConfigError(path, f"{value!r} is out of range; allowed {bound.describe()}")
+
+
+def check_choice(path: str, value: Any, choices: tuple[str, ...] | None) -> None:
+    """A ConfigError naming the allowed values (and the nearest one) if ``value`` is not one."""
+    if choices is None or value in choices:
+        return
+    near = difflib.get_close_matches(str(value), choices, n=1)
+    hint = f" (did you mean {near[0]!r}?)" if near else ""
+    raise ConfigError(path, f"{value!r} is not one of {', '.join(map(repr, choices))}{hint}")
 
 
 # --------------------------------------------------------------------------- building
@@ -93,12 +108,7 @@ def _coerce(path: str, value: Any, tp: Any, bound: Bound | None) -> Any:
             raise errors[0]
         raise ConfigError(path, "; or ".join(e.message for e in errors))
     if origin is Literal:
-        allowed = get_args(tp)
-        if value not in allowed:
-            near = difflib.get_close_matches(str(value), [str(a) for a in allowed], n=1)
-            hint = f" (did you mean {near[0]!r}?)" if near else ""
-            choices = ", ".join(repr(a) for a in allowed)
-            raise ConfigError(path, f"{value!r} is not one of {choices}{hint}")
+        check_choice(path, value, get_args(tp))
         return value
     if isinstance(tp, type) and dataclasses.is_dataclass(tp):
         if isinstance(value, tp):
@@ -175,6 +185,7 @@ def build(cls: type[T], data: Mapping[str, Any] | None = None, path: str = "") -
             valid = ", ".join(sorted(fields))
             raise ConfigError(sub, f"unknown key{hint} (valid keys: {valid})")
         kwargs[key] = _coerce(sub, value, hints[key], fields[key].metadata.get("bound"))
+        check_choice(sub, kwargs[key], fields[key].metadata.get("choices"))
     try:
         obj = cls(**kwargs)
     except ConfigError as exc:

@@ -259,11 +259,10 @@ def _run(kernel: Any, p: EnvParams, *args: Any) -> None:
 
 
 def _obs_buffers(p: EnvParams, num_envs: int) -> tuple[np.ndarray, np.ndarray]:
-    n_r = p.ray_angles.shape[0]
-    d_p = 4 + 2 * (p.n_p - 1) + 2 * p.n_e + n_r
-    d_e = 4 + 2 * (p.n_e - 1) + 2 * p.n_p + n_r
     f4 = np.float32
-    return np.empty((num_envs, p.n_p, d_p), f4), np.empty((num_envs, p.n_e, d_e), f4)
+    return np.empty((num_envs, p.n_p, p.obs_dim_p), f4), np.empty(
+        (num_envs, p.n_e, p.obs_dim_e), f4
+    )
 
 
 def _obs_dict(obs_p: np.ndarray, obs_e: np.ndarray) -> dict[str, np.ndarray]:

@@ -46,6 +46,8 @@ class EnvParams(NamedTuple):
     beta3: float
     obs_noise: float
     act_noise: float
+    obs_dim_p: int  # a pursuer's observation size (ScenarioConfig.obs_dim)
+    obs_dim_e: int  # an evader's
 
 
 def ray_angles(num_rays: int, fov_deg: float) -> np.ndarray:
@@ -112,4 +114,6 @@ def make_params(cfg: ScenarioConfig) -> EnvParams:
         beta3=cfg.reward.beta3,
         obs_noise=cfg.obs_noise_std,
         act_noise=cfg.action_noise_std,
+        obs_dim_p=cfg.obs_dim("pursuer"),
+        obs_dim_e=cfg.obs_dim("evader"),
     )

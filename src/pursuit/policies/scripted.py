@@ -23,7 +23,7 @@ from typing import Literal, Protocol, get_args
 
 import numpy as np
 
-from pursuit.config import ScenarioConfig
+from pursuit.config import TEAMS, ScenarioConfig, Team
 from pursuit.env.params import ray_angles
 from pursuit.errors import UsageError
 
@@ -44,9 +44,8 @@ __all__ = [
 ]
 
 ScriptedName = Literal["greedy", "flee", "still", "random"]
-Team = Literal["pursuer", "evader"]
+#: The scripted policies' names: the one source (run configs accept these as players).
 SCRIPTED: tuple[str, ...] = get_args(ScriptedName)
-TEAMS: tuple[str, ...] = get_args(Team)
 
 #: flee: candidate headings, look-ahead time (s), wall margin (km), obstacle weight (km).
 #: In a probe (paper scenario, greedy pursuers, 1,024 episodes) their capture rate against
@@ -85,14 +84,12 @@ class ObsLayout:
     half: float  # km, the arena is [-half, half]²
     sense: float  # km, sensor range L
     rays: tuple[float, ...]  # rad, ray directions relative to the heading
+    dim: int  # the observation's size (ScenarioConfig.obs_dim)
 
     @classmethod
     def of(cls, config: ScenarioConfig, team: str) -> ObsLayout:
-        own, opp = (
-            (config.num_pursuers, config.num_evaders)
-            if team == "pursuer"
-            else (config.num_evaders, config.num_pursuers)
-        )
+        own = config.team_size(team)
+        opp = config.num_agents - own
         t = getattr(config, team)
         rays = ray_angles(config.sensor_rays, config.sensor_fov_deg)
         return cls(
@@ -106,11 +103,8 @@ class ObsLayout:
             config.half,
             t.detect_range,
             tuple(float(a) for a in rays),
+            config.obs_dim(team),
         )
-
-    @property
-    def dim(self) -> int:
-        return 4 + 2 * (self.n_team - 1) + 2 * self.n_opp + self.n_rays
 
     def velocity(self, obs: np.ndarray) -> np.ndarray:
         """(E, n, 2) km/s."""

@@ -29,10 +29,12 @@ import torch
 
 from pursuit.errors import CheckpointError
 
-#: 2: (N, out, in) weights and per-team slices of the group Adam state (pursuit 0.2).
-FORMAT_VERSION = 2
-#: Older formats this pursuit cannot read (1: (N, in, out) weights, per-team torch Adam state).
-OLDEST_FORMAT_VERSION = 2
+#: 3: networks in NetSpec order (LayerNorm tensors when configured), the state attack's own
+#: generator (pursuit 0.3). 2: (N, out, in) weights, per-team slices of the group Adam state.
+FORMAT_VERSION = 3
+#: Older formats this pursuit cannot read (2: pursuit 0.2's learner state and config; 1:
+#: (N, in, out) weights, per-team torch Adam state).
+OLDEST_FORMAT_VERSION = 3
 FILES = ("state.pt", "buffer.pt")
 MANIFEST = "manifest.json"
 PREFIX = "ckpt-"

@@ -23,14 +23,16 @@ from typing import Any
 import numpy as np
 import torch
 
-from pursuit.algos.learner import Learner, seed63
+from pursuit.algos.learner import Learner
 from pursuit.config import ConfigError, to_dict
 from pursuit.config.run import RunConfig
 from pursuit.env.metrics import episode_metrics
 from pursuit.env.state import EnvState
 from pursuit.env.vector import VecEnv
 from pursuit.errors import CheckpointError, Interrupted, NumericalError, UsageError
+from pursuit.seeding import run_seeds
 from pursuit.training import checkpoint
+from pursuit.training.allocator import retain_freed_memory
 from pursuit.training.buffer import ReplayBuffer
 from pursuit.training.runs import (
     DONE,
@@ -110,11 +112,12 @@ class Trainer:
         if t.device.startswith("cuda") and not torch.cuda.is_available():
             raise UsageError(f"train.device: {t.device!r} but CUDA is not available here; use cpu")
         torch.set_num_threads(t.threads or os.cpu_count() or 1)
-        env_ss, buf_ss, learn_ss = np.random.SeedSequence(t.seed).spawn(3)
+        retain_freed_memory()  # process-wide, for the rounds' working set (training.allocator)
+        seeds = run_seeds(t.seed)
         # Whatever can refuse the config (memory estimates, unplaceable geometry) runs before
         # the run folder is created, so a refused run leaves nothing behind.
         try:
-            self.env = VecEnv(run.scenario, t.num_envs, seed=seed63(env_ss))
+            self.env = VecEnv(run.scenario, t.num_envs, seed=seeds.env)
         except ConfigError as exc:
             raise ConfigError(f"train.{exc.path}", exc.message) from None
         cfg = run.scenario
@@ -122,8 +125,8 @@ class Trainer:
             "pursuer": (cfg.num_pursuers, cfg.pursuer_obs_dim),
             "evader": (cfg.num_evaders, cfg.evader_obs_dim),
         }
-        self.buffer = ReplayBuffer(t.buffer_size, shapes, cfg.num_agents, seed=buf_ss)
-        self.learner = Learner(run, seed=seed63(learn_ss))
+        self.buffer = ReplayBuffer(t.buffer_size, shapes, cfg.num_agents, seed=seeds.buffer)
+        self.learner = Learner(run, seed=seeds.learner)
         first_obs = self.env.reset()
         resuming = prepare_run_dir(self.run_dir, run, bool(resume), overwrite)
         self.c = Counters()
