@@ -149,8 +149,8 @@ def test_auto_round_is_fused_for_the_paper_networks_and_autograd_otherwise() -> 
 def test_the_trained_rounds_adversarial_step_lowers_q(round_: str) -> None:
     """Eq 28–32 moves the others' actions *down* the critic: the critic targets and the
     actor's −Q-loss of the round that trains, with ε, against the same round without."""
-    lrn = _learner("a2maddpg", "a2maddpg", round=round_, adv_eps_teammates=0.05,
-                   adv_eps_opponents=0.05)  # fmt: skip
+    eps = {"adv_eps_teammates": 0.05, "adv_eps_opponents": 0.05}
+    lrn = _learner("a2maddpg", "a2maddpg", round=round_, **eps)
     r = np.random.default_rng(1)
     b = 256
     batch = {
@@ -199,14 +199,12 @@ def test_the_learner_clips_every_gradient_it_applies(
 
     applied: list[list[torch.Tensor]] = []
     real_step = learner_mod._step
-    monkeypatch.setattr(
-        learner_mod,
-        "_step",
-        lambda opt, ps, gs: (
-            applied.append([g.clone() for g in gs]),
-            real_step(opt, ps, gs),
-        ),  # fmt: skip
-    )
+
+    def recording_step(opt: Any, params: Any, grads: list[torch.Tensor]) -> None:
+        applied.append([g.clone() for g in grads])
+        real_step(opt, params, grads)
+
+    monkeypatch.setattr(learner_mod, "_step", recording_step)
     lrn = _learner("maddpg", "maddpg", round=round_, grad_clip=mode, grad_clip_norm=0.5)
     with torch.no_grad():  # steep critics: the actors' gradients need clipping too
         for team in lrn.teams.values():
