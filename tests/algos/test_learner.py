@@ -131,8 +131,8 @@ def test_round_inputs_scale_observations_as_documented() -> None:
             ],
             1,
         )
-        torch.testing.assert_close(got, want.t())
-    torch.testing.assert_close(inp.aT, torch.as_tensor(batch["act"]).reshape(b, -1).t())
+        torch.testing.assert_close(got, want.t()[None])  # (K = 1, Dx, B)
+    torch.testing.assert_close(inp.aT, torch.as_tensor(batch["act"]).reshape(b, -1).t()[None])
 
 
 def test_auto_round_is_fused_for_the_paper_networks_and_autograd_otherwise() -> None:

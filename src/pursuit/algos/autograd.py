@@ -43,7 +43,12 @@ def team_batch(learner: Any, team: str, batch: dict[str, Any]) -> Batch:
     g = learner.group_of[team]
     full = g.batch(learner.round_inputs(batch))
     sl = g.team_rows[team]
-    return replace(full, obs=full.obs[:, sl], next_obs=full.next_obs[:, sl], rew=full.rew[sl])
+    return replace(
+        full,
+        obs=full.obs[:, sl],
+        next_obs=full.next_obs[:, sl],
+        **{k: getattr(full, k)[sl] for k in ("x", "x_next", "act", "next_act", "rew", "not_term")},
+    )
 
 
 class AutogradRound(GroupRound):
@@ -52,7 +57,7 @@ class AutogradRound(GroupRound):
     name = "autograd"
 
     def act_target(self, xnT: torch.Tensor) -> torch.Tensor:
-        s = self.obs(xnT).transpose(1, 2)  # (G, B, D)
+        s = self.obs(xnT).transpose(1, 2)  # (K·G, B, D)
         return torch.tanh(self.actor_spec.apply(self.actor_target, s)).transpose(1, 2)
 
     def critic_target_values(self, inp: RoundInputs, gamma: float) -> torch.Tensor:

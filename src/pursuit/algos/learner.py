@@ -16,6 +16,7 @@ agents at once.
 from __future__ import annotations
 
 import copy
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -211,7 +212,10 @@ class Learner:
                 num_agents=num,
                 actor_spec=members[0].actor.spec,
                 critic_spec=members[0].critic.spec,
-                **nets,
+                actor=nets["actor"],
+                critic=nets["critic"],
+                actor_target=nets["actor_target"],
+                critic_target=nets["critic_target"],
             )
             g.teams = teams
             g.team_rows = {
@@ -244,21 +248,28 @@ class Learner:
                 acts[t] = torch.as_tensor(
                     self.scripted[t].act(obs[t]), dtype=torch.float32, device=self.device
                 )
-        if explore:
-            lc = self.run.learner
-            clean = torch.cat([acts["pursuer"], acts["evader"]], dim=1)
-            x = torch.cat([s["pursuer"].flatten(1), s["evader"].flatten(1)], dim=1)
-            for t, team in self.teams.items():
-                if team.spec.acting == "state_attack" and lc.attack_std > 0:
-                    acts[t] = self._attacked_actions(team, s[t], x, clean)
-                elif team.spec.acting == "obs_noise" and lc.attack_std > 0:
-                    noise = torch.randn(s[t].shape, generator=self.attack_gen, device=self.device)
-                    noisy = s[t] + lc.attack_std * noise
-                    acts[t] = team.actor(noisy.transpose(0, 1)).transpose(0, 1)
-            for t in self.teams:
-                noise = torch.randn(acts[t].shape, generator=self.noise_gen, device=self.device)
-                acts[t] = (acts[t] + lc.exploration_std * noise).clamp(-1.0, 1.0)
-        return torch.cat([acts["pursuer"], acts["evader"]], dim=1).cpu().numpy()
+        clean = torch.cat([acts["pursuer"], acts["evader"]], dim=1)
+        return (self.explore(clean, s) if explore else clean).cpu().numpy()
+
+    def explore(self, clean: torch.Tensor, s: dict[str, torch.Tensor]) -> torch.Tensor:
+        """Training-time actions (E, N, 2) from the clean ones ``clean`` (E, N, 2) at the scaled
+        observations ``s`` {team: (E, n, D)}: the variant's acting perturbation (the state
+        attack, or one noisy copy), then Gaussian exploration noise, clipped to [-1, 1]."""
+        lc = self.run.learner
+        n_p = self.n["pursuer"]
+        acts = {"pursuer": clean[:, :n_p], "evader": clean[:, n_p:]}
+        x = torch.cat([s["pursuer"].flatten(1), s["evader"].flatten(1)], dim=1)
+        for t, team in self.teams.items():
+            if team.spec.acting == "state_attack" and lc.attack_std > 0:
+                acts[t] = self._attacked_actions(team, s[t], x, clean)
+            elif team.spec.acting == "obs_noise" and lc.attack_std > 0:
+                noise = torch.randn(s[t].shape, generator=self.attack_gen, device=self.device)
+                noisy = s[t] + lc.attack_std * noise
+                acts[t] = team.actor(noisy.transpose(0, 1)).transpose(0, 1)
+        for t in self.teams:
+            noise = torch.randn(acts[t].shape, generator=self.noise_gen, device=self.device)
+            acts[t] = (acts[t] + lc.exploration_std * noise).clamp(-1.0, 1.0)
+        return torch.cat([acts["pursuer"], acts["evader"]], dim=1)
 
     def _attacked_actions(
         self, team: TeamLearner, s_team: torch.Tensor, x: torch.Tensor, clean: torch.Tensor
@@ -286,84 +297,14 @@ class Learner:
 
     # ------------------------------------------------------------------ learning
     def round_inputs(self, batch: dict[str, np.ndarray]) -> RoundInputs:
-        """A sampled minibatch as the groups read it: feature-major, scaled, with every
-        agent's target action at the next observation (scripted teams act on it)."""
-        dev = self.device
-        b = batch["act"].shape[0]
-
-        def stacked(parts: list[str], scale: torch.Tensor) -> torch.Tensor:
-            """The batch's arrays side by side, scaled, transposed: (width, B)."""
-            blocks = [torch.as_tensor(batch[k], device=dev).reshape(b, -1) for k in parts]
-            raw = torch.cat(blocks, dim=1) if len(blocks) > 1 else blocks[0]
-            out = torch.empty(raw.shape[1], b, device=dev)
-            return torch.mul(raw.t(), scale.unsqueeze(1), out=out)
-
-        obs = [f"obs_{t}" for t in TEAMS]
-        dz = self.z_scale.shape[0]
-        dx = dz - 2 * sum(self.n.values())
-        # ReplayBuffer.sample hands these blocks out whole (teams in TEAMS order).
-        fast = "joint" in batch and batch["joint"].shape[1] == dz
-        zT = stacked(["joint"] if fast else [*obs, "act"], self.z_scale)
-        xnT = stacked(["joint_next_obs"] if fast else [f"next_{k}" for k in obs], self.z_scale[:dx])
-        pieces: list[torch.Tensor] = []
-        done: set[int] = set()
-        for t in TEAMS:
-            if t in self.teams:
-                g = self.group_of[t]
-                if id(g) not in done:  # a group's teams are consecutive in TEAMS order
-                    done.add(id(g))
-                    pieces.append(g.act_target(xnT).reshape(-1, b))
-            else:
-                a = self.scripted[t].act(batch[f"next_obs_{t}"])
-                pieces.append(
-                    torch.as_tensor(a, dtype=torch.float32, device=dev).reshape(b, -1).t()
-                )
-        return RoundInputs(
-            zT=zT,
-            xT=zT[:dx],
-            aT=zT[dx:],
-            xnT=xnT,
-            anT=torch.cat(pieces, dim=0) if len(pieces) > 1 else pieces[0],
-            rew=torch.as_tensor(batch["rew"], device=dev).t(),
-            not_term=1.0 - torch.as_tensor(batch["term"], device=dev).float(),
-        )
-
-    @staticmethod
-    def _check(g: GroupRound, loss: torch.Tensor, norms: torch.Tensor, what: str) -> None:
-        """Stop before a non-finite loss or gradient reaches any weight (one host sync)."""
-        if not bool(torch.isfinite(loss.sum() + norms.sum())):
-            for t, sl in g.team_rows.items():
-                if not bool(torch.isfinite(loss[sl].sum() + norms[sl].sum())):
-                    raise NumericalError(f"{t}/{what}")
-            raise NumericalError(f"{g.teams[0]}/{what}")
+        """A sampled minibatch as this learner's groups read it (one member)."""
+        return round_inputs([self], [batch], self.groups)
 
     @torch.no_grad()
     def update(self, batch: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
         """One round: for every learned agent, a critic step then an actor step (all agents
         of a group at once), then soft target updates. Returns per-agent losses (n,)."""
-        lc = self.run.learner
-        inp = self.round_inputs(batch)
-        losses: dict[str, torch.Tensor] = {}
-        for g in self.groups:
-            loss_c, grads = g.critic_grads(inp, lc.gamma)
-            norms = clip_grads_(grads, lc.grad_clip_norm, lc.grad_clip)
-            self._check(g, loss_c, norms, "critic_loss")
-            _step(g.opt_critic, g.critic, grads)
-            loss_a, grads = g.actor_grads(inp, lc.action_reg)
-            norms = clip_grads_(grads, lc.grad_clip_norm, lc.grad_clip)
-            self._check(g, loss_a, norms, "actor_loss")
-            _step(g.opt_actor, g.actor, grads)
-            for t, sl in g.team_rows.items():
-                losses[f"{t}/critic_loss"] = loss_c[sl]
-                losses[f"{t}/actor_loss"] = loss_a[sl]
-        for g in self.groups:
-            soft_update_(g.actor_target, g.actor, lc.tau)
-            soft_update_(g.critic_target, g.critic, lc.tau)
-        return {
-            f"{t}/{k}": losses[f"{t}/{k}"]
-            for t in self.teams
-            for k in ("critic_loss", "actor_loss")
-        }
+        return update_groups(self.groups, self.round_inputs(batch), self.run.learner)[0]
 
     def optimizer_state(self, t: str) -> dict[str, dict[str, Any]]:
         """Team ``t``'s rows of its group's Adam state: {"actor"|"critic": {"step": float,
@@ -416,3 +357,104 @@ class Learner:
                     st["step"].fill_(saved["step"])
                     for k in ("exp_avg", "exp_avg_sq"):
                         st[k][g.team_rows[t]].copy_(saved[k][i])
+
+
+# ------------------------------------------------------------------ rounds of K members
+def round_inputs(
+    learners: Sequence[Learner],
+    batches: Sequence[dict[str, np.ndarray]],
+    groups: Sequence[GroupRound],
+) -> RoundInputs:
+    """One sampled minibatch per member as ``groups`` read them: feature-major, scaled, with
+    every agent's target action at the next observation (learned teams through ``groups``,
+    scripted teams acting on it with their member's generator). ``learners`` are the K
+    members (one config, different seeds); ``batches`` their minibatches."""
+    lrn = learners[0]
+    dev = lrn.device
+    k, b = len(batches), batches[0]["act"].shape[0]
+    n_all = sum(lrn.n.values())
+
+    def stacked(parts: list[str], scale: torch.Tensor) -> torch.Tensor:
+        """The members' arrays side by side, scaled, transposed: (K, width, B)."""
+        raw = np.stack(
+            [np.concatenate([bt[p].reshape(b, -1) for p in parts], axis=1) for bt in batches]
+            if len(parts) > 1
+            else [bt[parts[0]].reshape(b, -1) for bt in batches]
+        )
+        t = torch.as_tensor(raw, device=dev)
+        out = torch.empty(k, t.shape[2], b, device=dev)
+        return torch.mul(t.transpose(1, 2), scale.view(1, -1, 1), out=out)
+
+    obs = [f"obs_{t}" for t in TEAMS]
+    dz = lrn.z_scale.shape[0]
+    dx = dz - 2 * n_all
+    # ReplayBuffer.sample hands these blocks out whole (teams in TEAMS order).
+    fast = "joint" in batches[0] and batches[0]["joint"].shape[1] == dz
+    zT = stacked(["joint"] if fast else [*obs, "act"], lrn.z_scale)
+    xnT = stacked(["joint_next_obs"] if fast else [f"next_{o}" for o in obs], lrn.z_scale[:dx])
+    group_of = {t: g for g in groups for t in g.teams}
+    pieces: list[torch.Tensor] = []
+    done: set[int] = set()
+    for t in TEAMS:
+        if t in group_of:
+            g = group_of[t]
+            if id(g) not in done:  # a group's teams are consecutive in TEAMS order
+                done.add(id(g))
+                pieces.append(g.act_target(xnT).reshape(k, -1, b))
+        else:
+            acts = [m.scripted[t].act(bt[f"next_obs_{t}"]) for m, bt in zip(learners, batches)]
+            a = torch.as_tensor(np.stack(acts), dtype=torch.float32, device=dev)
+            pieces.append(a.reshape(k, b, -1).transpose(1, 2))
+    rew = torch.as_tensor(np.stack([bt["rew"] for bt in batches]), device=dev)
+    term = torch.as_tensor(np.stack([bt["term"] for bt in batches]), device=dev)
+    return RoundInputs(
+        zT=zT,
+        xT=zT[:, :dx],
+        aT=zT[:, dx:],
+        xnT=xnT,
+        anT=torch.cat(pieces, dim=1) if len(pieces) > 1 else pieces[0],
+        rew=rew.transpose(1, 2).contiguous(),
+        not_term=1.0 - term.float(),
+    )
+
+
+def _check(g: GroupRound, loss: torch.Tensor, norms: torch.Tensor, what: str) -> None:
+    """Stop before a non-finite loss or gradient reaches any weight (one host sync); the
+    message names the team (and the member, in a batch of several)."""
+    if bool(torch.isfinite(loss.sum() + norms.sum())):
+        return
+    bad = (~torch.isfinite(loss + norms)).view(g.members, g.group_size)
+    member, row = (int(v) for v in torch.nonzero(bad)[0])
+    team = next((t for t, sl in g.team_rows.items() if sl.start <= row < sl.stop), g.teams[0])
+    where = f"member {member} " if g.members > 1 else ""
+    raise NumericalError(f"{where}{team}/{what}")
+
+
+def update_groups(
+    groups: Sequence[GroupRound], inp: RoundInputs, lc: Any
+) -> list[dict[str, torch.Tensor]]:
+    """One update round of every group (a critic step, then an actor step, then the soft
+    target updates): the round both a single learner and a batch of members run. Returns
+    each member's per-agent losses {team/critic_loss|actor_loss: (n,)}."""
+    k = groups[0].members if groups else 1
+    losses: list[dict[str, torch.Tensor]] = [{} for _ in range(k)]
+    for g in groups:
+        loss_c, grads = g.critic_grads(inp, lc.gamma)
+        _check(g, loss_c, clip_grads_(grads, lc.grad_clip_norm, lc.grad_clip), "critic_loss")
+        _step(g.opt_critic, g.critic, grads)
+        loss_a, grads = g.actor_grads(inp, lc.action_reg)
+        _check(g, loss_a, clip_grads_(grads, lc.grad_clip_norm, lc.grad_clip), "actor_loss")
+        _step(g.opt_actor, g.actor, grads)
+        for m in range(k):
+            for t, sl in g.team_rows.items():
+                rows = slice(m * g.group_size + sl.start, m * g.group_size + sl.stop)
+                losses[m][f"{t}/critic_loss"] = loss_c[rows]
+                losses[m][f"{t}/actor_loss"] = loss_a[rows]
+    for g in groups:
+        soft_update_(g.actor_target, g.actor, lc.tau)
+        soft_update_(g.critic_target, g.critic, lc.tau)
+    order = [t for t in TEAMS if any(t in g.teams for g in groups)]
+    return [
+        {f"{t}/{w}": m[f"{t}/{w}"] for t in order for w in ("critic_loss", "actor_loss")}
+        for m in losses
+    ]

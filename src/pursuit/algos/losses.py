@@ -22,11 +22,13 @@ Net = Callable[[torch.Tensor], torch.Tensor]
 
 @dataclass
 class Batch:
-    """A minibatch as one group sees it (scaled observations).
+    """A minibatch as the G agents of a group see it (scaled observations), one row per agent
+    (the agents of different members read different minibatches).
 
-    obs, next_obs (B, G, D): the group's observations; x, x_next (B, Dx): every agent's
-    observations concatenated in agent order; act (B, N, 2) the stored joint action;
-    next_act (B, N, 2) every agent's target action μ'_j(s'_j); rew (G, B); not_term (B,).
+    obs, next_obs (B, G, D): the group's observations; x, x_next (G, B, Dx): every agent's
+    observations in its game, concatenated in agent order; act (G, B, N, 2) the stored joint
+    action; next_act (G, B, N, 2) every agent's target action μ'_j(s'_j); rew (G, B);
+    not_term (G, B).
     """
 
     obs: torch.Tensor
@@ -47,7 +49,7 @@ def critic_target(
     a* = the target actions, with the other agents' moved down Q'_k's gradient when ``eps``
     is given (adversarial learning, Eq 30–32).
     """
-    A = b.next_act.unsqueeze(0).expand(idx.shape[0], -1, -1, -1)
+    A = b.next_act
 
     def q_next(a: torch.Tensor) -> torch.Tensor:
         return critic_t(critic_input(view, b.next_obs, b.x_next, a, idx))
@@ -55,15 +57,14 @@ def critic_target(
     if eps is not None:
         A = adversarial_actions(q_next, A, eps)
     with torch.no_grad():
-        return b.rew + gamma * b.not_term.unsqueeze(0) * q_next(A).squeeze(-1)
+        return b.rew + gamma * b.not_term * q_next(A).squeeze(-1)
 
 
 def critic_loss(
     critic: Net, view: View, b: Batch, idx: torch.Tensor, y: torch.Tensor
 ) -> torch.Tensor:
     """(G,) per-agent mean squared TD error, Eq 14 / Eq 27, at the stored actions."""
-    A = b.act.unsqueeze(0).expand(idx.shape[0], -1, -1, -1)
-    q = critic(critic_input(view, b.obs, b.x, A, idx)).squeeze(-1)
+    q = critic(critic_input(view, b.obs, b.x, b.act, idx)).squeeze(-1)
     return (y - q).pow(2).mean(dim=1)
 
 
@@ -85,7 +86,7 @@ def actor_loss(
     """
     pre = actor_pre(b.obs.transpose(0, 1))  # (G, B, 2)
     mu = torch.tanh(pre)
-    A = b.act.unsqueeze(0).expand(idx.shape[0], -1, -1, -1)
+    A = b.act
 
     def q(a: torch.Tensor) -> torch.Tensor:
         return critic(critic_input(view, b.obs, b.x, a, idx))

@@ -46,7 +46,13 @@ class NetSpec:
         k = 0
         for layer in range(self.num_layers):
             w, b = params[k], params[k + 1]
-            x = torch.baddbmm(b.unsqueeze(1), x, w.transpose(1, 2))
+            if w.shape[1] == 1:  # one output (a critic's Q): a product and a sum per row.
+                # As a (B, in) × (in, 1) matmul, torch's rounding of it and of its weight
+                # gradient depends on how many agents are batched (a matrix-vector path);
+                # a member of a stack must compute as it does alone.
+                x = (x * w).sum(-1, keepdim=True) + b.unsqueeze(1)
+            else:
+                x = torch.baddbmm(b.unsqueeze(1), x, w.transpose(1, 2))
             k += 2
             if layer < self.num_layers - 1:
                 if self.layer_norm:

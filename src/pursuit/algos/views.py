@@ -26,11 +26,12 @@ def local_input(obs_team: torch.Tensor, A: torch.Tensor, idx: torch.Tensor) -> t
 def joint_input(x: torch.Tensor, A: torch.Tensor) -> torch.Tensor:
     """MADDPG: every critic sees every agent's observation and action, both teams.
 
-    x (B, Dx) all observations concatenated in agent order; A (n, B, N, 2).
-    → (n, B, Dx + 2N).
+    x (B, Dx) all observations concatenated in agent order — or (n, B, Dx), one per critic
+    (when the critics belong to different games); A (n, B, N, 2). → (n, B, Dx + 2N).
     """
     n, b = A.shape[0], A.shape[1]
-    return torch.cat([x.unsqueeze(0).expand(n, -1, -1), A.reshape(n, b, -1)], dim=-1)
+    xs = x.unsqueeze(0).expand(n, -1, -1) if x.dim() == 2 else x
+    return torch.cat([xs, A.reshape(n, b, -1)], dim=-1)
 
 
 def critic_input(
