@@ -9,10 +9,17 @@ import pandas as pd
 import pytest
 
 from pursuit.env.metrics import EPISODE_COLUMNS
-from pursuit.experiments import paper, tables
+from pursuit.experiments import paper, stats, tables
 from pursuit.experiments.grid import exp_pairs, run_name
 from pursuit.experiments.report import build_report
 from pursuit.experiments.stats import bootstrap_ci, fmt_ci
+
+
+@pytest.fixture(autouse=True)
+def _fewer_resamples(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The report's statistics with 1,000 bootstrap resamples (not 10,000): these tests
+    check which numbers land where, not Monte Carlo precision."""
+    monkeypatch.setattr(stats, "REPS", 1_000)
 
 
 def test_bootstrap_on_a_hand_example() -> None:
@@ -80,13 +87,19 @@ def test_training_table_has_the_papers_rows_and_right_numbers(tmp_path: Path) ->
     r = df.set_index(["row", "algo"])
     # imddpg seeds give 10 and 11 → mean 10.5; bootstrap over 2 seeds spans [10, 11].
     assert r.loc[("return_pursuers", "imddpg"), "mean"] == pytest.approx(10.5)
-    assert r.loc[("return_pursuers", "imddpg"), "lo"] == pytest.approx(10.0)
-    assert r.loc[("return_pursuers", "a2maddpg"), "hi"] == pytest.approx(31.0)
+    assert r.loc[("return_pursuers", "imddpg"), "mean_lo"] == pytest.approx(10.0)
+    assert r.loc[("return_pursuers", "a2maddpg"), "mean_hi"] == pytest.approx(31.0)
+    # Two seeds: the IQM trims ⌊2/4⌋ = 0 seeds, so it is the mean, with the same interval.
+    assert r.loc[("return_pursuers", "a2maddpg"), "iqm"] == pytest.approx(30.5)
+    assert r.loc[("return_pursuers", "a2maddpg"), "iqm_lo"] == pytest.approx(30.0)
+    assert json.loads(r.loc[("return_pursuers", "maddpg"), "seeds"]) == [0, 1]
+    assert json.loads(r.loc[("return_pursuers", "maddpg"), "per_seed"]) == [20.0, 21.0]
     assert r.loc[("first_capture_mean", "maddpg"), "mean"] == pytest.approx(21.0)
     assert r.loc[("capture_events_mean", "a2maddpg"), "mean"] == pytest.approx(5.0)
     assert r.loc[("return_pursuers", "a2maddpg"), "paper"] == 103.20
     md = tables.to_markdown(df)
-    assert "Average return value of pursuers" in md and "| 103.2 |" in md
+    assert "Average return value of pursuers: mean" in md and "| 103.2 |" in md
+    assert "Average return value of pursuers: IQM | 10.50 [10.00, 11.00] (n=2) |" in md
 
 
 def test_eval_and_exp3_tables(tmp_path: Path) -> None:
@@ -113,24 +126,44 @@ def test_ordering_sentence_says_when_we_differ(tmp_path: Path) -> None:
 def test_report_is_a_pure_function_of_the_folders(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
+    import pursuit.policies.evaluate
     import pursuit.training.train
 
     _make_reproduction(tmp_path)
-    fail = lambda *a, **k: pytest.fail("report trained")  # noqa: E731
+    fail = lambda *a, **k: pytest.fail("report trained or evaluated")  # noqa: E731
     monkeypatch.setattr(pursuit.training.train, "train", fail)
+    monkeypatch.setattr(pursuit.policies.evaluate, "play", fail)
+    monkeypatch.setattr(pursuit.policies.evaluate, "evaluate", fail)
+    np.random.seed(123)  # noqa: NPY002 — rliable resamples with the legacy global generator
+    before = np.random.random()  # noqa: NPY002
+    np.random.seed(123)  # noqa: NPY002
     report = build_report(tmp_path)
+    assert np.random.random() == before  # noqa: NPY002 — and the report restores it
     text = report.read_text()
     for name in (
         "table3.md",
         "table3.csv",
         "table6.md",
         "exp3.md",
+        "claims.csv",
+        "claims.md",
         "fig9.png",
         "fig10.png",
         "fig13.png",
+        "profiles.png",
+        "profiles.pdf",
     ):
         assert (tmp_path / name).is_file(), name
     assert "scale **smoke**" in text and "seeds: [0, 1]" in text and "pursuit" in text
-    first = (tmp_path / "table3.csv").read_bytes()
+    # The Claims table comes first, before any of the paper's tables.
+    sections = [line for line in text.splitlines() if line.startswith("## ")]
+    assert sections[0] == "## Claims", sections
+    assert text.index("| # | Table | Row |") < text.index("## Table 3")
+    assert "![profiles](profiles.png)" in text
+    claims_csv = pd.read_csv(tmp_path / "claims.csv")
+    assert set(claims_csv["table"]) == {"table3", "table6", "exp3"}  # exp2/exp5 not run
+    assert len(claims_csv) == 3 * (6 + 2 + 1)
+    first = {n: (tmp_path / n).read_bytes() for n in ("table3.csv", "claims.csv", "report.md")}
     build_report(tmp_path)
-    assert (tmp_path / "table3.csv").read_bytes() == first
+    for n, data in first.items():
+        assert (tmp_path / n).read_bytes() == data, n

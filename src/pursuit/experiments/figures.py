@@ -1,4 +1,5 @@
-"""Figures 9–13: pure functions of stored run folders (training curves, trajectories)."""
+"""Figures 9–13 and the performance profiles: pure functions of stored run folders (training
+curves, trajectories) and of the tables built from them."""
 
 from __future__ import annotations
 
@@ -6,13 +7,14 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from pursuit.experiments import paper
+from pursuit.experiments import paper, stats
 from pursuit.experiments.grid import exp_pairs, run_name
-from pursuit.experiments.tables import read_metrics
+from pursuit.experiments.tables import read_metrics, seed_values
 
 COLORS = {"imddpg": "tab:green", "maddpg": "tab:orange", "a2maddpg": "tab:blue"}
 
@@ -125,6 +127,35 @@ def trajectories_figure(out: Path, seed: int) -> Figure:
     fig.suptitle(
         f"Fig 13 — Experiment 3 from Table 5's start (training seed {seed}; MADDPG evader)"
     )
+    return fig
+
+
+#: τ grid of the performance profiles (percent).
+TAUS = np.linspace(0.0, 100.0, 201)
+
+
+def profiles_figure(panels: list[tuple[str, str, pd.DataFrame]]) -> Figure:
+    """Performance profiles: per algorithm, the fraction of training seeds whose rate is
+    ≥ τ, for τ in [0, 100] %, with rliable's 95 % bootstrap band (none with one seed).
+
+    ``panels``: (title, row key, table) for each panel, e.g. Table 6's success rate.
+    """
+    fig, axes = _figure(len(panels), 4.8)
+    for ax, (title, row, df) in zip(axes, panels):
+        scores = {a: seed_values(df, row, a) for a in paper.ALGOS}
+        for algo, (prof, lo, hi) in stats.performance_profiles(scores, TAUS).items():
+            n = len(stats.finite(scores[algo]))
+            ax.plot(TAUS, prof, color=COLORS[algo], lw=1.4, label=f"{paper.LABELS[algo]} (n={n})")
+            if n > 1:
+                ax.fill_between(TAUS, lo, hi, color=COLORS[algo], alpha=0.18, lw=0)
+        ax.set_xlabel("τ (%)")
+        ax.set_ylabel("fraction of seeds with rate ≥ τ")
+        ax.set_xlim(0, 100)
+        ax.set_ylim(-0.02, 1.02)
+        ax.set_title(title, fontsize=9)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle("Performance profiles over training seeds (95 % stratified-bootstrap bands)")
     return fig
 
 

@@ -10,11 +10,12 @@ import json
 import platform
 from pathlib import Path
 
+import pandas as pd
 import torch
 
 from pursuit.errors import UsageError
-from pursuit.experiments import figures, paper, tables
-from pursuit.experiments.grid import SCALE_SPECS
+from pursuit.experiments import claims, figures, paper, stats, tables
+from pursuit.experiments.grid import SCALE_SPECS, ScaleSpec
 
 
 def _meta(out: Path) -> dict:
@@ -39,13 +40,40 @@ def _cpu_time(out: Path) -> tuple[float, float, int]:
 
 
 def build_report(out: str | Path) -> Path:
-    """Write tables 3, 4, 6, 7, exp3, figures 9–13 and ``report.md`` into ``out``."""
+    """Write the Claims table, tables 3, 4, 6, 7, exp3, figures 9–13, the performance
+    profiles and ``report.md`` (the Claims table first) into ``out``."""
     out = Path(out)
     meta = _meta(out)
-    exps, seeds, scale = meta["experiments"], meta["seeds"], meta["scale"]
-    spec = SCALE_SPECS[scale]
+    exps, seeds = meta["experiments"], meta["seeds"]
+    spec = SCALE_SPECS[meta["scale"]]
+    built: dict[str, pd.DataFrame] = {}
     sections: list[str] = []
     notes: list[str] = []
+    for part in (_training_parts, _exp3_part, _eval_parts):
+        for key, df, section, note in part(out, exps, seeds, spec):
+            built[key] = df
+            sections.append(section)
+            notes.extend(note)
+    claims_md = _claims_section(out, built)
+    profiles = _profiles_section(out, built)
+    report = out / "report.md"
+    report.write_text(
+        _header(out, meta)
+        + claims_md
+        + "\n### Orderings of the means (point estimates, no uncertainty)\n\n"
+        + "\n".join(notes)
+        + "\n\n"
+        + "\n".join(sections)
+        + profiles
+    )
+    return report
+
+
+Part = tuple[str, pd.DataFrame, str, list[str]]  # (table key, table, report section, notes)
+
+
+def _training_parts(out: Path, exps: list[str], seeds: list[int], spec: ScaleSpec) -> list[Part]:
+    parts: list[Part] = []
     for exp, table, figs, who, rows in (
         (
             "exp1",
@@ -72,56 +100,94 @@ def build_report(out: str | Path) -> Path:
         tables.write_table(df, tables.to_markdown(df), out, table, f"Table {num} — training, {exp}")
         figures.save(figures.returns_figure(out, exp, seeds, spec.smooth), out, figs[0])
         figures.save(figures.capture_figure(out, exp, seeds, spec.smooth), out, figs[1])
-        sections.append(
-            _section(f"Table {num} — Experiment {exp[-1]} ({who})", df, table, list(figs), spec)
+        section = _section(
+            f"Table {num} — Experiment {exp[-1]} ({who})", df, table, list(figs), spec
         )
-        notes.extend(tables.ordering_sentence(df, row, what) for row, what in rows)
-    if "exp3" in exps:
-        df = tables.exp3_table(out, seeds)
-        md = tables.to_markdown(df, digits=1)
-        tables.write_table(
-            df, md, out, "exp3", "Experiment 3 — steps to the first capture, Table 5 start"
-        )
-        figures.save(figures.trajectories_figure(out, seeds[0]), out, "fig13")
-        sections.append(
-            "## Experiment 3 — Table 5 start (Fig 13)\n\nSteps until a pursuer is first "
-            "within attack range (mean over seeds that captured at all; `n` counts them).\n\n"
-            f"{md}\n![Fig 13](fig13.png)\n"
-        )
-        notes.append(
-            tables.ordering_sentence(
-                df, "first_capture_step", "Exp 3, steps to capture", higher_is_better=False
-            )
-        )
-    for exp, n_tab, title, row, better in (
-        ("exp4", 6, "Experiment 4 — pursuit on random test episodes", "success_rate_pct", True),
-        ("exp5", 7, "Experiment 5 — escape on random test episodes", "escape_rate_pct", True),
-    ):
-        if exp in exps:
-            df = tables.eval_table(out, exp, seeds)
-            md = tables.to_markdown(df, tables.EVAL_FRAMEWORK[exp], digits=1)
-            tables.write_table(df, md, out, f"table{n_tab}", f"Table {n_tab} — {title}")
-            sections.append(
-                f"## Table {n_tab} — {title}\n\n{spec.eval_episodes} paired test episodes "
-                "(identical starts for every policy) per training seed.\n\n" + md
-            )
-            notes.append(
-                tables.ordering_sentence(
-                    df, row, f"Table {n_tab}, {row.replace('_pct', '')}", better
-                )
-            )
-    report = out / "report.md"
-    report.write_text(
-        _header(out, meta)
-        + "\n## Our results against the paper's\n\n"
-        + "\n".join(notes)
-        + "\n\n"
-        + "\n".join(sections)
+        parts.append((table, df, section, [tables.ordering_sentence(df, r, w) for r, w in rows]))
+    return parts
+
+
+def _exp3_part(out: Path, exps: list[str], seeds: list[int], spec: ScaleSpec) -> list[Part]:
+    if "exp3" not in exps:
+        return []
+    df = tables.exp3_table(out, seeds)
+    md = tables.to_markdown(df, digits=1)
+    tables.write_table(
+        df, md, out, "exp3", "Experiment 3 — steps to the first capture, Table 5 start"
     )
-    return report
+    figures.save(figures.trajectories_figure(out, seeds[0]), out, "fig13")
+    section = (
+        "## Experiment 3 — Table 5 start (Fig 13)\n\nSteps until a pursuer is first "
+        "within attack range (over the seeds that captured at all; `n` counts them). "
+        "CSV: [exp3.csv](exp3.csv).\n\n"
+        f"{md}\n![Fig 13](fig13.png)\n"
+    )
+    note = tables.ordering_sentence(
+        df, "first_capture_step", "Exp 3, steps to capture", higher_is_better=False
+    )
+    return [("exp3", df, section, [note])]
 
 
-def _section(title: str, df, name: str, figs: list[str], spec) -> str:
+def _eval_parts(out: Path, exps: list[str], seeds: list[int], spec: ScaleSpec) -> list[Part]:
+    parts: list[Part] = []
+    for exp, n_tab, title, row in (
+        ("exp4", 6, "Experiment 4 — pursuit on random test episodes", "success_rate_pct"),
+        ("exp5", 7, "Experiment 5 — escape on random test episodes", "escape_rate_pct"),
+    ):
+        if exp not in exps:
+            continue
+        name = f"table{n_tab}"
+        df = tables.eval_table(out, exp, seeds)
+        md = tables.to_markdown(df, tables.EVAL_FRAMEWORK[exp], digits=1)
+        tables.write_table(df, md, out, name, f"Table {n_tab} — {title}")
+        section = (
+            f"## Table {n_tab} — {title}\n\n{spec.eval_episodes} paired test episodes "
+            "(identical starts for every policy) per training seed; first-capture times over "
+            f"the episodes with a capture. CSV: [{name}.csv]({name}.csv). Performance "
+            "profiles: [profiles.png](profiles.png).\n\n" + md
+        )
+        note = tables.ordering_sentence(df, row, f"Table {n_tab}, {row.replace('_pct', '')}")
+        parts.append((name, df, section, [note]))
+    return parts
+
+
+def _claims_section(out: Path, built: dict[str, pd.DataFrame]) -> str:
+    """The Claims table (also claims.csv / claims.md) and the sentences that read it."""
+    df = claims.evaluate(built)
+    if df.empty:
+        return "\n## Claims\n\nNo table of the paper's claims was built.\n"
+    md = claims.to_markdown(df) + "\n" + claims.explain(df, claims.calibrations(df))
+    df.to_csv(out / "claims.csv", index=False)
+    (out / "claims.md").write_text(f"# Claims — the paper's orderings over our seeds\n\n{md}")
+    return (
+        "\n## Claims\n\nEach ordering the paper asserts in Tables 3, 4, 6, 7 and Experiment 3 "
+        "(X > Y: X does better), tested over our training seeds. "
+        "CSV: [claims.csv](claims.csv).\n\n" + md
+    )
+
+
+def _profiles_section(out: Path, built: dict[str, pd.DataFrame]) -> str:
+    panels = [
+        (title, row, built[key])
+        for key, row, title in (
+            ("table6", "success_rate_pct", "Table 6: pursuers' success rate (exp4)"),
+            ("table7", "escape_rate_pct", "Table 7: the evader's escape rate (exp5)"),
+        )
+        if key in built
+    ]
+    if not panels:
+        return ""
+    figures.save(figures.profiles_figure(panels), out, "profiles")
+    return (
+        "\n## Performance profiles — Tables 6 and 7\n\nFor each rate τ, the fraction of "
+        "training seeds whose success (Table 6) or escape (Table 7) rate is at least τ, with "
+        "95 % stratified-bootstrap bands (rliable). A curve above another everywhere is "
+        "better at every level of success. PDF: [profiles.pdf](profiles.pdf).\n\n"
+        "![profiles](profiles.png)\n"
+    )
+
+
+def _section(title: str, df: pd.DataFrame, name: str, figs: list[str], spec: ScaleSpec) -> str:
     md = tables.to_markdown(df)
     pics = "\n".join(f"![{f}]({f}.png)" for f in figs)
     return (
@@ -142,8 +208,11 @@ def _header(out: Path, meta: dict) -> str:
         f"- scale **{meta['scale']}**: {eps:,} training episodes per run (the paper: 50,000), "
         f"batch {spec.train['batch_size']}, buffer {spec.train['buffer_size']:,}; "
         f"{spec.eval_episodes} evaluation episodes\n"
-        f"- training seeds: {meta['seeds']} — every interval is a 95 % bootstrap over seeds "
-        "(n = seeds with data); with one seed there is no interval\n"
+        f"- training seeds: {meta['seeds']} — each table cell gives the mean and the IQM "
+        "(interquartile mean: rliable's 25 %-trimmed mean, which drops ⌊n/4⌋ seeds at each "
+        "end, so with fewer than 4 seeds it is the mean) over the seeds with data (n), each "
+        "with a 95 % stratified-bootstrap interval over seeds (rliable, percentile, "
+        f"{stats.REPS:,} resamples); with one seed there is no interval\n"
         f"- {n} training runs: {cpu:,.0f} CPU seconds ({cpu / 3600:.2f} h), {wall:,.0f} s of "
         "wall-clock summed over runs (parallel runs overlap)\n"
         f"- pursuit {__version__}, torch {torch.__version__}, Python {platform.python_version()}, "

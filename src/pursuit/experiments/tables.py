@@ -1,7 +1,9 @@
 """Tables 3, 4, 6, 7 and Experiment 3's steps: pure functions of stored run folders.
 
-Each builder returns a pandas DataFrame in long form (row, algo, mean, lo, hi, n, paper)
-and a Markdown rendering with our mean [95 % bootstrap CI over seeds] beside the paper's.
+Each builder returns a pandas DataFrame in long form, one line per (row, algo): mean and IQM
+over seeds, each with its 95 % stratified-bootstrap interval (``mean_lo``/``mean_hi``,
+``iqm_lo``/``iqm_hi``), ``n_seeds`` (seeds with data), the paper's number, and the seeds
+and per-seed values as JSON lists; ``to_markdown`` renders them beside the paper's.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ import pandas as pd
 
 from pursuit.experiments import paper
 from pursuit.experiments.grid import exp_pairs, run_name
-from pursuit.experiments.stats import bootstrap_ci, fmt_ci
+from pursuit.experiments.stats import estimates, fmt_ci
 
 ALGOS = paper.ALGOS
 
@@ -49,37 +51,53 @@ def training_stats(m: pd.DataFrame, window: float, smooth: int) -> dict[str, flo
     }
 
 
-def _runs_of(out: Path, exp: str, seeds: list[int]) -> dict[str, list[Path]]:
-    """Run folders of each varied algorithm of exp1 / exp2 (one per seed that exists)."""
-    res: dict[str, list[Path]] = {}
+def _runs_of(out: Path, exp: str, seeds: list[int]) -> dict[str, list[tuple[int, Path]]]:
+    """(seed, run folder) of each varied algorithm of exp1 / exp2, for the seeds that exist."""
+    res: dict[str, list[tuple[int, Path]]] = {}
     for p, e in exp_pairs(exp):
         algo = p if exp == "exp1" else e
         res[algo] = [
-            out / "runs" / run_name(p, e, s)
+            (s, out / "runs" / run_name(p, e, s))
             for s in seeds
             if (out / "runs" / run_name(p, e, s) / "metrics.csv").is_file()
         ]
     return res
 
 
-def _long(rows: Sequence[tuple[str, str, list[float], float | None]]) -> pd.DataFrame:
+#: One table cell before statistics: row key, algorithm, {seed: value}, the paper's number.
+Cell = tuple[str, str, dict[int, float], float | None]
+
+
+def _long(cells: Sequence[Cell]) -> pd.DataFrame:
+    """Long form: mean and IQM with their intervals (one rliable pass), seeds, per-seed values."""
+    ests = estimates([list(vals.values()) for _, _, vals, _ in cells])
     recs = []
-    for row, algo, values, ref in rows:
-        m, lo, hi = bootstrap_ci(values)
-        n = sum(1 for v in values if not math.isnan(v))
+    for (row, algo, vals, ref), e in zip(cells, ests):
         recs.append(
             {
                 "row": row,
                 "algo": algo,
-                "mean": m,
-                "lo": lo,
-                "hi": hi,
-                "n_seeds": n,
+                "mean": e.mean,
+                "mean_lo": e.mean_lo,
+                "mean_hi": e.mean_hi,
+                "iqm": e.iqm,
+                "iqm_lo": e.iqm_lo,
+                "iqm_hi": e.iqm_hi,
+                "n_seeds": e.n,
                 "paper": ref,
-                "per_seed": json.dumps([None if math.isnan(v) else v for v in values]),
+                "seeds": json.dumps(list(vals)),
+                "per_seed": json.dumps([None if math.isnan(v) else v for v in vals.values()]),
             }
         )
     return pd.DataFrame.from_records(recs)
+
+
+def seed_values(df: pd.DataFrame, row: str, algo: str) -> list[float]:
+    """Per-seed values of one cell (NaN where a seed has no data, e.g. no capture at all)."""
+    sub = df[(df["row"] == row) & (df["algo"] == algo)]
+    if sub.empty:
+        return []
+    return [math.nan if v is None else float(v) for v in json.loads(sub["per_seed"].iloc[0])]
 
 
 def training_table(
@@ -88,14 +106,15 @@ def training_table(
     """Table 3 (exp1) or Table 4 (exp2)."""
     ref = paper.TABLE3 if exp == "exp1" else paper.TABLE4
     per_algo = {
-        a: [training_stats(read_metrics(r), window, smooth) for r in runs]
+        a: {s: training_stats(read_metrics(r), window, smooth) for s, r in runs}
         for a, runs in _runs_of(out, exp, seeds).items()
     }
-    rows = []
+    cells: list[Cell] = []
     for key, _label in paper.TRAINING_ROWS:
         for a in ALGOS:
-            rows.append((key, a, [s[key] for s in per_algo.get(a, [])], ref[key][a]))
-    return _long(rows)
+            vals = {s: st[key] for s, st in per_algo.get(a, {}).items()}
+            cells.append((key, a, vals, ref[key][a]))
+    return _long(cells)
 
 
 def eval_table(out: Path, exp: str, seeds: list[int]) -> pd.DataFrame:
@@ -103,42 +122,47 @@ def eval_table(out: Path, exp: str, seeds: list[int]) -> pd.DataFrame:
     train_exp = "exp1" if exp == "exp4" else "exp2"
     ref = paper.TABLE6 if exp == "exp4" else paper.TABLE7
     rate_key = "success_rate_pct" if exp == "exp4" else "escape_rate_pct"
-    rows = []
-    per: dict[str, list[tuple[float, float]]] = {}
+    per: dict[str, dict[int, tuple[float, float]]] = {}
     for p, e in exp_pairs(train_exp):
         algo = p if train_exp == "exp1" else e
-        vals = []
+        vals = {}
         for s in seeds:
             path = out / "eval" / exp / f"{run_name(p, e, s)}.csv"
             if path.is_file():
                 ev = pd.read_csv(path)
                 rate = 100.0 * float(ev["success"].mean())
-                vals.append(
-                    (
-                        rate if exp == "exp4" else 100.0 - rate,
-                        float(ev["first_capture_step"].mean()),
-                    )
+                vals[s] = (
+                    rate if exp == "exp4" else 100.0 - rate,
+                    float(ev["first_capture_step"].mean()),  # NaN: no capture in any episode
                 )
         per[algo] = vals
-    for a in ALGOS:
-        rows.append((rate_key, a, [v[0] for v in per[a]], ref[rate_key][a]))
-    for a in ALGOS:
-        rows.append(("first_capture_mean", a, [v[1] for v in per[a]], ref["first_capture_mean"][a]))
-    return _long(rows)
+    cells: list[Cell] = [
+        (rate_key, a, {s: v[0] for s, v in per[a].items()}, ref[rate_key][a]) for a in ALGOS
+    ]
+    cells += [
+        (
+            "first_capture_mean",
+            a,
+            {s: v[1] for s, v in per[a].items()},
+            ref["first_capture_mean"][a],
+        )
+        for a in ALGOS
+    ]
+    return _long(cells)
 
 
 def exp3_table(out: Path, seeds: list[int]) -> pd.DataFrame:
     """Steps to the first capture from Table 5's start, per exp1 pursuer algorithm."""
-    rows = []
+    cells: list[Cell] = []
     for p, e in exp_pairs("exp1"):
-        vals = []
+        vals = {}
         for s in seeds:
             path = out / "eval" / "exp3" / f"{run_name(p, e, s)}.json"
             if path.is_file():
                 first = json.loads(path.read_text())["metrics"]["first_capture_step"]
-                vals.append(math.nan if first is None else float(first))
-        rows.append(("first_capture_step", p, vals, float(paper.EXP3_STEPS[p])))
-    return _long(rows)
+                vals[s] = math.nan if first is None else float(first)
+        cells.append(("first_capture_step", p, vals, float(paper.EXP3_STEPS[p])))
+    return _long(cells)
 
 
 # ------------------------------------------------------------------------ rendering
@@ -177,7 +201,8 @@ EVAL_FRAMEWORK = {
 def to_markdown(
     df: pd.DataFrame, extra_rows: list[tuple[str, dict[str, str]]] | None = None, digits: int = 2
 ) -> str:
-    """Rows of the paper, a column pair (ours, paper) per algorithm."""
+    """Rows of the paper, a column pair (ours, paper) per algorithm; each row's mean over
+    seeds, then its IQM on a line of its own (the paper gives means only)."""
     head = (
         "| Comparison standard | "
         + " | ".join(f"{paper.LABELS[a]} (ours) | {paper.LABELS[a]} (paper)" for a in ALGOS)
@@ -189,15 +214,18 @@ def to_markdown(
         lines.append(f"| {label} | " + " | ".join(f"{cells[a]} | {cells[a]}" for a in ALGOS) + " |")
     for row in dict.fromkeys(df["row"]):
         sub = df[df["row"] == row].set_index("algo")
-        out_cells: list[str] = []
+        means: list[str] = []
+        iqms: list[str] = []
         for a in ALGOS:
             r = sub.loc[a]
-            ours = fmt_ci(r["mean"], r["lo"], r["hi"], digits) + f" (n={int(r['n_seeds'])})"
+            n = f" (n={int(r['n_seeds'])})"
             ref = r["paper"]
-            out_cells.append(
-                f"{ours} | {ref:g}" if ref is not None and not pd.isna(ref) else f"{ours} | —"
-            )
-        lines.append(f"| {ROW_LABELS.get(row, row)} | " + " | ".join(out_cells) + " |")
+            ref_s = f"{ref:g}" if ref is not None and not pd.isna(ref) else "—"
+            means.append(f"{fmt_ci(r['mean'], r['mean_lo'], r['mean_hi'], digits)}{n} | {ref_s}")
+            iqms.append(f"{fmt_ci(r['iqm'], r['iqm_lo'], r['iqm_hi'], digits)}{n} | ")
+        label = ROW_LABELS.get(row, row)
+        lines.append(f"| {label}: mean | " + " | ".join(means) + " |")
+        lines.append(f"| {label}: IQM | " + " | ".join(iqms) + " |")
     return "\n".join(lines) + "\n"
 
 
