@@ -8,7 +8,12 @@ a table cell or a claim is one rliable "task", so resampling is over its seeds o
 - claims: the probability of improvement P(X > Y) = P(x > y) + ½ P(x = y) for a seed x of X
   and a seed y of Y (rliable's Mann–Whitney form), with ``StratifiedIndependentBootstrap``:
   the seeds of X and of Y are independent training runs (not paired), resampled separately;
-- performance profiles: the fraction of seeds scoring ≥ τ, with bootstrap bands.
+- performance profiles: the fraction of seeds scoring ≥ τ, with bootstrap bands;
+- null calibration: how often that claims interval gives a verdict, for given seed counts,
+  when X and Y are equally good (the percentile bootstrap is optimistic with few seeds).
+
+With one cell or claim per rliable task, "stratified" resampling is plain resampling of
+that cell's seeds; the batching of many cells into one call (tasks) is for speed only.
 
 rliable 1.2 draws its resampling indices from NumPy's *global* generator (its
 ``random_state`` argument is not used by the resampler), so each call runs under a fixed
