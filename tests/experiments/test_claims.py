@@ -260,6 +260,4 @@ def test_calibration_sentences_for_other_shapes() -> None:
     assert "from P(X > Y) = about 0.74" in text and "always is above 0.78" in text
     assert "estimated from 300 random orderings" in text and "about 0.1 of these 2" in text
     never = stats.NullCalibration(2, 2, 0.0, math.nan, math.nan, exact=True, orderings=6)
-    assert "no ordering of the seeds gives a *supported*" in claims._calibration_sentence(
-        never, df
-    )
+    assert "no ordering of the seeds gives a *supported*" in claims._calibration_sentence(never, df)
