@@ -8,7 +8,7 @@ DEMO_OUT  ?= demo-output
 PYTEST_ARGS ?=
 export OMP_NUM_THREADS ?= 2
 
-.PHONY: install test test-slow test-all demo check lint format bench bench-env bench-train clean
+.PHONY: install browser test test-slow test-all demo check lint format bench bench-env bench-train clean
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -17,6 +17,19 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 install: $(STAMP)  ## create .venv with the package and its test dependencies
+
+# Debian's headless Chromium and its WebDriver, for the replay viewer's browser test
+# (tests/policies/test_replay_browser.py). Needs root or sudo (CI runs as root); skipped when both
+# are already on the PATH. Nothing else is downloaded: Selenium is given the driver's path.
+browser:  ## install chromium + chromium-driver (Debian packages, as root) for the browser test
+	@if command -v chromium >/dev/null 2>&1 && command -v chromedriver >/dev/null 2>&1; then \
+		echo "browser: $$(chromium --version 2>/dev/null) and chromedriver already installed"; \
+	else \
+		start=$$(date +%s); sudo=$$( [ "$$(id -u)" -eq 0 ] || echo sudo ); \
+		$$sudo apt-get update -q \
+			&& $$sudo env DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium chromium-driver \
+			&& echo "browser: installed in $$(( $$(date +%s) - start )) s"; \
+	fi
 
 test: $(STAMP)  ## the default test suite (fast; slow tests excluded)
 	$(BIN)/python -m pytest -m "not slow" $(PYTEST_ARGS)

@@ -205,6 +205,45 @@ def _cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_replay(args: argparse.Namespace) -> int:
+    from pursuit.policies.replay import replay_players
+
+    replay_players(
+        args.pursuers_from,
+        args.evaders_from,
+        out=Path(args.out),
+        trajectories=args.trajectory or (),
+        scenario=args.scenario,
+        overrides=parse_overrides(args.set),
+        seed=args.seed,
+        episodes=args.episodes,
+        progress=not args.no_progress,
+    )
+    return 0
+
+
+def _add_replay_parser(sub: Any) -> None:
+    p = sub.add_parser(
+        "replay",
+        help="episodes as one self-contained HTML page (slider, play, rays, events)",
+        description="Record episodes of two players (run folders or scripted policies) from "
+        "evaluate's paired starts, or read trajectory.npz files, and write them as one HTML "
+        "page that needs no server and no network.",
+    )
+    p.add_argument("--pursuers-from", help="run folder or scripted policy name")
+    p.add_argument("--evaders-from", help="run folder or scripted policy name")
+    p.add_argument(
+        "--trajectory", nargs="+", metavar="NPZ", help="recorded trajectory.npz files instead"
+    )
+    p.add_argument("--scenario", help="scenario preset or TOML (default: the training one)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument("--seed", type=int, default=0, help="evaluation seed of the starts")
+    p.add_argument("--episodes", type=int, default=1, help="episodes 0 … N-1 (default 1)")
+    p.add_argument("--out", default="replay.html", help="the page to write (default replay.html)")
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(handler=_cmd_replay)
+
+
 def build_parser() -> argparse.ArgumentParser:
     from pursuit import __version__
 
@@ -311,6 +350,7 @@ def build_parser() -> argparse.ArgumentParser:
             p.add_argument("--out", default="render-output")
             p.add_argument("--no-animation", action="store_true")
             p.set_defaults(handler=_cmd_render)
+    _add_replay_parser(sub)
     return parser
 
 

@@ -15,13 +15,15 @@ from typing import Any
 import numpy as np
 
 from pursuit.config import ScenarioConfig, load_scenario, to_dict
+from pursuit.env import sensors
 from pursuit.env.metrics import episode_metrics, episode_record, partial_metrics
+from pursuit.env.params import make_params
 from pursuit.env.terminal import terminal_state
 from pursuit.env.vector import VecEnv
 from pursuit.errors import UsageError
 from pursuit.policies.scripted import TeamPolicy, joint_action
 
-__all__ = ["Trajectory", "rollout"]
+__all__ = ["Trajectory", "rollout", "sensor_readings"]
 
 
 @dataclass(eq=False)
@@ -43,6 +45,9 @@ class Trajectory:
     num_pursuers: int
     config: dict[str, Any] = field(default_factory=dict)  # the scenario, as plain data
     info: dict[str, Any] = field(default_factory=dict)  # scenario label, seed, policy names
+    # (T+1, N, R) km: each agent's R range readings at each state, as observed (the last R
+    # components of its observation, so with obs_noise_std > 0 they carry the noise)
+    readings: np.ndarray | None = None
 
     @property
     def num_steps(self) -> int:
@@ -66,6 +71,7 @@ class Trajectory:
         "in_range",
         "collided",
         "rewards",
+        "readings",
     )
 
     def save(self, path: str | Path) -> Path:
@@ -79,16 +85,19 @@ class Trajectory:
             "config": self.config,
             "info": self.info,
         }
-        arrays = {k: getattr(self, k) for k in self._ARRAYS}
+        arrays = {k: getattr(self, k) for k in self._ARRAYS if getattr(self, k) is not None}
         np.savez_compressed(path, meta=np.array(json.dumps(meta)), **arrays)
         return path
 
     @classmethod
     def load(cls, path: str | Path) -> Trajectory:
+        """Read a file written by :meth:`save`. A file from before readings were recorded
+        gets them recomputed from its states (noise-free: see :func:`sensor_readings`), and
+        ``info["readings"]`` says so."""
         with np.load(Path(path), allow_pickle=False) as z:
             meta = json.loads(str(z["meta"]))
-            arrays = {k: z[k] for k in cls._ARRAYS}
-        return cls(
+            arrays = {k: z[k] for k in cls._ARRAYS if k in z.files}
+        traj = cls(
             **arrays,
             metrics=meta["metrics"],
             agent_names=tuple(meta["agent_names"]),
@@ -96,6 +105,30 @@ class Trajectory:
             config=meta["config"],
             info=meta["info"],
         )
+        if traj.readings is None and traj.config:
+            traj.readings = sensor_readings(
+                traj.scenario(), traj.positions, traj.headings, traj.obstacles
+            )
+            traj.info["readings"] = "recomputed from the recorded states (file had none)"
+        return traj
+
+
+def sensor_readings(
+    config: ScenarioConfig, positions: np.ndarray, headings: np.ndarray, obstacles: np.ndarray
+) -> np.ndarray:
+    """(T+1, N, R) float32 km: the env's sensor kernel on recorded states, without the
+    observation noise. positions (T+1, N, 2) km, headings (T+1, N) rad, obstacles (T+1, K, 3)."""
+    p = make_params(config)
+    reads = sensors.readings(
+        np.ascontiguousarray(positions, np.float64),
+        np.ascontiguousarray(headings, np.float64),
+        np.ascontiguousarray(obstacles, np.float64),
+        p.ray_angles,
+        p.sense,
+        p.see_walls,
+        p.half,
+    )
+    return reads.astype(np.float32)
 
 
 # --------------------------------------------------------------------------- rollout
@@ -129,6 +162,7 @@ def rollout(
         raise UsageError(f"max_steps: {max_steps!r} out of range; allowed [1, inf) or None")
     obs = env.reset(seed=seed)
     states = [env.state]
+    reads = [_own_readings(obs, env.config.sensor_rays)]
     in_range, collided, rewards = [], [], []
     metrics: dict[str, np.ndarray] | None = None
     for _ in range(limit):
@@ -137,6 +171,7 @@ def rollout(
         out = env.step(a)
         done = bool(out.done[0])
         states.append(terminal_state(env, prev, a) if done else env.state)
+        reads.append(_own_readings(out.next_obs, env.config.sensor_rays))  # before any reset
         in_range.append(out.in_range[0])
         collided.append(out.collided[0])
         rewards.append(out.reward[0])
@@ -154,6 +189,7 @@ def rollout(
         in_range=np.stack(in_range),
         collided=np.stack(collided),
         rewards=np.stack(rewards),
+        readings=np.stack(reads),
         metrics=episode_record(metrics, 0),
         agent_names=env.agent_names,
         num_pursuers=env.config.num_pursuers,
@@ -165,6 +201,11 @@ def rollout(
             "evaders": _policy_name(evader_policy),
         },
     )
+
+
+def _own_readings(obs: dict[str, np.ndarray], rays: int) -> np.ndarray:
+    """(N, R) float32: env 0's readings, pursuers first — the last R observation components."""
+    return np.concatenate([obs["pursuer"][0, :, -rays:], obs["evader"][0, :, -rays:]])
 
 
 def _policy_name(policy: Any) -> str:
