@@ -4,7 +4,7 @@ The page is the template ``replay.html`` (vanilla JavaScript drawing on a canvas
 network, no server, nothing external) with the episodes embedded as JSON. Every number is
 stored as an integer in thousandths of its unit — positions, obstacles and readings in
 metres (±0.5 m), velocities in m/s, headings in mrad, rewards and returns in 0.001 — so a
-50-step 3v1 episode takes about 12 kB.
+50-step 3v1 episode adds about 14 kB to the 30 kB viewer.
 
 >>> trajs = record_episodes("greedy", "flee", "paper", seed=0, episodes=3)
 >>> write_replay(trajs, "replay.html")
@@ -302,6 +302,6 @@ def replay_players(
     path = write_replay(trajs, out)
     caught = sum(t.metrics.get("first_capture_step") is not None for t in trajs)
     steps = sum(t.num_steps for t in trajs)
-    print(f"{len(trajs)} episodes, {steps} steps, {caught} with a capture")
+    print(f"{len(trajs)} episode{'s' * (len(trajs) > 1)}, {steps} steps, {caught} with a capture")
     print(f"replay: {path} ({path.stat().st_size / 1024:.0f} KiB; open it in a browser)")
     return path
