@@ -11,8 +11,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-ALGOS = ("imddpg", "maddpg", "a2maddpg")
-LABELS = {"imddpg": "IMDDPG", "maddpg": "MADDPG", "a2maddpg": "A2-MADDPG"}
+from pursuit.algos.variants import LABELS
+from pursuit.algos.variants import PAPER_ALGOS as ALGOS
+
 
 #: Table 3 (Experiment 1: pursuers by each algorithm vs MADDPG evaders, episodes 40k–50k).
 TABLE3 = {
