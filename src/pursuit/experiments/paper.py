@@ -11,9 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from pursuit.algos.variants import LABELS
-from pursuit.algos.variants import PAPER_ALGOS as ALGOS
-
+from pursuit.algos.variants import LABELS as LABELS  # re-exported: every algorithm's label
 
 #: Table 3 (Experiment 1: pursuers by each algorithm vs MADDPG evaders, episodes 40k–50k).
 TABLE3 = {
