@@ -12,6 +12,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from pursuit.algos.variants import LABELS as LABELS  # re-exported: every algorithm's label
+from pursuit.algos.variants import PAPER_ALGOS
+
+#: The paper's three algorithms (the columns of its tables).
+ALGOS = PAPER_ALGOS
 
 #: Table 3 (Experiment 1: pursuers by each algorithm vs MADDPG evaders, episodes 40k–50k).
 TABLE3 = {
