@@ -169,3 +169,39 @@ def _scenario(base: str, fields: dict[str, Any]) -> ScenarioConfig:
     except ConfigError as exc:
         path = "preset" if exc.path == "scenario" else exc.path  # an unknown preset name
         raise ConfigError(f"scenario.{path}" if path else "scenario", exc.message) from None
+
+
+#: The most seeds one batch (or one ``--seeds`` list) may hold.
+MAX_SEEDS = 1024
+
+
+def parse_seeds(text: str, what: str = "--seeds") -> list[int]:
+    """Seeds from ``"0-9"``, ``"0,3,7"`` or ``"0-4,8"`` (ranges inclusive), in the order given.
+
+    Empty lists, malformed parts, negative or too large seeds, reversed ranges, duplicates
+    and more than :data:`MAX_SEEDS` seeds are a ConfigError naming the problem.
+    """
+    seeds: list[int] = []
+    parts = [p.strip() for p in str(text).split(",")]
+    if not any(parts):
+        raise ConfigError(what, f"{text!r} names no seed; give e.g. 0-9 or 0,3,7")
+    for part in parts:
+        if part.startswith("-"):
+            raise ConfigError(what, f"{part!r}: seeds are never negative; allowed [0, 2^63 - 1]")
+        lo_s, dash, hi_s = part.partition("-")
+        try:
+            lo = int(lo_s)
+            hi = int(hi_s) if dash else lo
+        except ValueError:
+            raise ConfigError(
+                what, f"{part!r} in {text!r} is not a seed or a range (e.g. 0-9, or 0,3,7)"
+            ) from None
+        if hi < lo:
+            raise ConfigError(what, f"{part!r}: a range runs from low to high (e.g. 0-9)")
+        if hi > 2**63 - 1 or hi - lo + 1 + len(seeds) > MAX_SEEDS:
+            raise ConfigError(what, f"{text!r}: at most {MAX_SEEDS} seeds in [0, 2^63 - 1]")
+        seeds.extend(range(lo, hi + 1))
+    dup = sorted({s for s in seeds if seeds.count(s) > 1})
+    if dup:
+        raise ConfigError(what, f"{text!r} repeats seed(s) {', '.join(map(str, dup))}")
+    return seeds
