@@ -205,6 +205,108 @@ def _cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_robustness(args: argparse.Namespace) -> int:
+    from pursuit.experiments.robustness import evaluate_robustness, load_robustness
+    from pursuit.experiments.robustness_view import write_robustness
+
+    overrides = parse_overrides(args.set)
+    if args.families is not None:
+        overrides["families"] = [f.strip() for f in args.families.split(",") if f.strip()]
+    cfg = load_robustness(args.config, overrides)
+    df = evaluate_robustness(
+        args.runs,
+        side=args.side,
+        opponent=args.opponent,
+        episodes=args.episodes,
+        seed=args.seed,
+        config=cfg,
+        scenario=args.scenario,
+        progress=not args.no_progress,
+        log=lambda msg: print(f"pursuit: note: {msg}", file=sys.stderr),
+    )
+    paths = write_robustness(df, Path(args.out))
+    print(f"robustness: {len(df)} rows ({df['run'].nunique()} runs) written to:")
+    for path in paths:
+        print(f"  {path}")
+    return 0
+
+
+def _cmd_crossplay(args: argparse.Namespace) -> int:
+    from pursuit.experiments.crossplay import evaluate_crossplay, write_crossplay
+
+    df = evaluate_crossplay(
+        args.pursuers,
+        args.evaders,
+        episodes=args.episodes,
+        seed=args.seed,
+        scenario=args.scenario,
+        overrides=parse_overrides(args.set),
+        progress=not args.no_progress,
+    )
+    paths = write_crossplay(df, Path(args.out))
+    print(f"crossplay: {len(df)} pairs written to:")
+    for path in paths:
+        print(f"  {path}")
+    return 0
+
+
+def _add_robustness_parsers(sub: Any) -> None:
+    """``robustness`` and ``crossplay`` (issue 12 §1–2)."""
+    p = sub.add_parser(
+        "robustness",
+        help="trained policies under test-time perturbation; CSV, tables, figure",
+        description="Evaluate one team of each run under test-time perturbations (noise, "
+        "white-box attacks, world shifts), one curve per algorithm over its seeds. Levels "
+        "come from a [robustness] table (--config, --set).",
+    )
+    p.add_argument(
+        "--runs", nargs="+", required=True, metavar="RUN", help="run folders (or scripted names)"
+    )
+    p.add_argument("--side", required=True, choices=["pursuers", "evaders"])
+    p.add_argument(
+        "--opponent",
+        default="own",
+        help="own (each run's other team), a run folder or a scripted policy (default: own)",
+    )
+    p.add_argument("--episodes", type=int, default=1000)
+    p.add_argument("--seed", type=int, default=2021, help="evaluation seed (default 2021)")
+    p.add_argument("--families", help="comma-separated families (default: all)")
+    p.add_argument("--config", help="a TOML file with a [robustness] table")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override of the [robustness] table, e.g. --set obs_noise=[0,0.5]",
+    )
+    p.add_argument("--scenario", help="scenario preset or TOML (default: the runs' own)")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(handler=_cmd_robustness)
+
+    p = sub.add_parser(
+        "crossplay",
+        help="every pursuer policy against every evader policy; matrix + heat-map",
+        description="Play every pursuer policy against every evader policy on paired "
+        "episodes; write the success-rate matrix per pair and per algorithm pair.",
+    )
+    for side in ("pursuers", "evaders"):
+        p.add_argument(
+            f"--{side}",
+            nargs="+",
+            required=True,
+            metavar="RUN|SCRIPTED",
+            help="run folders or scripted names (greedy, flee, still, random)",
+        )
+    p.add_argument("--episodes", type=int, default=1000)
+    p.add_argument("--seed", type=int, default=2021, help="evaluation seed (default 2021)")
+    p.add_argument("--scenario", help="scenario preset or TOML (default: the runs' own)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(handler=_cmd_crossplay)
+
+
 def build_parser() -> argparse.ArgumentParser:
     from pursuit import __version__
 
@@ -311,6 +413,7 @@ def build_parser() -> argparse.ArgumentParser:
             p.add_argument("--out", default="render-output")
             p.add_argument("--no-animation", action="store_true")
             p.set_defaults(handler=_cmd_render)
+    _add_robustness_parsers(sub)
     return parser
 
 

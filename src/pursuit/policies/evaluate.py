@@ -9,7 +9,7 @@ seed meets exactly the same starts (a paired comparison). Policies act determini
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -24,6 +24,11 @@ from pursuit.env.vector import VecEnv
 from pursuit.errors import UsageError
 from pursuit.policies.policy import team_player
 from pursuit.training.runs import read_config
+
+#: ``act(pursuers, evaders, obs) -> (E, N, 2)``: how a game's joint action is made from its
+#: two players and the observation dict (``joint_action`` by default; a test-time
+#: perturbation of :mod:`pursuit.policies.perturb` otherwise).
+JointAct = Callable[[Any, Any, dict[str, np.ndarray]], np.ndarray]
 
 
 @dataclass
@@ -40,12 +45,18 @@ def play(
     seed: int,
     chunk: int = 1000,
     progress: bool = False,
+    act: JointAct | None = None,
 ) -> dict[str, np.ndarray]:
-    """Per-episode metrics of ``episodes`` paired episodes (episode k = env index k)."""
+    """Per-episode metrics of ``episodes`` paired episodes (episode k = env index k).
+
+    ``act`` replaces :func:`pursuit.policies.scripted.joint_action` (same signature): the
+    env is stepped with what it returns, so a perturbation changes actions, never the state.
+    """
     from tqdm.auto import tqdm
 
     from pursuit.policies.scripted import joint_action
 
+    act = joint_action if act is None else act
     parts: list[dict[str, np.ndarray]] = []
     bar = tqdm(total=episodes, unit="ep", disable=not progress, desc="evaluate")
     for first in range(0, episodes, chunk):
@@ -55,7 +66,7 @@ def play(
         obs = env.reset()
         got: dict[int, dict[str, Any]] = {}
         while len(got) < n:
-            out = env.step(joint_action(pursuers, evaders, obs))
+            out = env.step(act(pursuers, evaders, obs))
             if out.done.any():
                 m = episode_metrics(out, scenario.num_pursuers)
                 for k, e in enumerate(m["env"]):
@@ -109,6 +120,12 @@ def summarize(rows: Mapping[str, np.ndarray]) -> dict[str, Any]:
     }
 
 
+def eval_rng(seed: int) -> np.random.Generator:
+    """The generator the scripted players of one evaluation share (``random`` draws from it,
+    pursuers before evaders each step): a fresh one per evaluation reproduces it exactly."""
+    return np.random.default_rng(np.random.SeedSequence(seed).spawn(1)[0])
+
+
 def evaluate(
     pursuers: str | Path,
     evaders: str | Path,
@@ -128,7 +145,7 @@ def evaluate(
         src = next((Path(s) for s in (pursuers, evaders) if str(s) not in SCRIPTED), None)
         scenario = read_config(src).scenario if src is not None else "paper"
     cfg = load_scenario(scenario, **dict(overrides or {}))
-    rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(1)[0])
+    rng = eval_rng(seed)
     p = team_player(pursuers, "pursuer", cfg, rng)
     e = team_player(evaders, "evader", cfg, rng)
     rows = play(p, e, cfg, episodes, seed, progress=progress)

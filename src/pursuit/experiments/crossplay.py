@@ -1,0 +1,248 @@
+"""``pursuit crossplay``: every pursuer policy against every evader policy (issue 12 §2).
+
+Each pair plays :func:`pursuit.policies.evaluate.play`'s paired starts (episode k = env
+index k of ``seed``), with the scripted players' generator made afresh per pair exactly as
+:func:`pursuit.policies.evaluate.evaluate` makes it, so each cell equals ``evaluate`` on
+that pair. Training opponents were one algorithm; cross-play shows whether a policy
+generalises to opponents it never met.
+
+:func:`evaluate_crossplay` returns the rows of ``crossplay.csv`` (one per pair, the names as
+given); :func:`crossplay_matrix`, :func:`crossplay_table` and :func:`crossplay_figure` are
+pure functions of those rows, so ``pursuit report`` rebuilds them without playing.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from pursuit.config import ScenarioConfig
+from pursuit.errors import UsageError
+from pursuit.experiments import paper
+from pursuit.experiments.players import common_scenario, contenders, one_torch_thread, summary
+from pursuit.experiments.stats import bootstrap_ci, fmt_ci
+
+#: Columns of ``crossplay.csv``, in file order.
+COLUMNS = (
+    "pursuers",
+    "evaders",
+    "success_rate",
+    "lo",
+    "hi",
+    "episodes",
+    "pursuers_algorithm",
+    "pursuers_seed",
+    "evaders_algorithm",
+    "evaders_seed",
+    "first_capture_step",
+    "collision_rate_pursuers",
+    "collision_rate_evaders",
+)
+RATES = ("success_rate", "collision_rate_pursuers", "collision_rate_evaders")
+
+
+def evaluate_crossplay(
+    pursuers: Sequence[str | Path],
+    evaders: Sequence[str | Path],
+    episodes: int = 1000,
+    seed: int = 2021,
+    scenario: str | Path | ScenarioConfig | None = None,
+    overrides: Mapping[str, Any] | None = None,
+    progress: bool = False,
+) -> pd.DataFrame:
+    """One row per (pursuer, evader) pair (:data:`COLUMNS`): rates over ``episodes`` paired
+    episodes, ``lo``/``hi`` the success rate's Wilson 95 % interval over episodes.
+
+    ``pursuers``/``evaders``: run folders (their pursuer / evader team) or scripted names.
+    """
+    from tqdm.auto import tqdm
+
+    from pursuit.policies.evaluate import eval_rng, play, wilson_ci
+
+    if not isinstance(episodes, int) or episodes < 1:
+        raise UsageError(f"--episodes: {episodes!r} out of range; allowed [1, inf)")
+    ps = contenders(pursuers, "pursuer", "--pursuers")
+    es = contenders(evaders, "evader", "--evaders")
+    cfg = common_scenario(ps + es, scenario, overrides)
+    recs = []
+    bar = tqdm(
+        total=len(ps) * len(es) * episodes, unit="ep", disable=not progress, desc="crossplay"
+    )
+    with one_torch_thread():
+        for p in ps:
+            for e in es:
+                bar.set_postfix_str(f"{Path(p.name).name} vs {Path(e.name).name}", refresh=False)
+                rng = eval_rng(seed)
+                rows = play(p.player(cfg, rng), e.player(cfg, rng), cfg, episodes, seed)
+                m = summary(rows)
+                ci = wilson_ci(int(np.sum(rows["success"])), episodes)
+                recs.append(
+                    {"pursuers": p.name, "evaders": e.name, "success_rate": m["success_rate"]}
+                    | {"lo": ci["lo"], "hi": ci["hi"], "episodes": episodes}
+                    | {"pursuers_algorithm": p.algorithm, "pursuers_seed": p.seed}
+                    | {"evaders_algorithm": e.algorithm, "evaders_seed": e.seed}
+                    | {k: m[k] for k in COLUMNS[10:]}
+                )
+                bar.update(episodes)
+    bar.close()
+    df = pd.DataFrame(recs, columns=list(COLUMNS))
+    return df.astype({"pursuers_seed": "Int64", "evaders_seed": "Int64"})
+
+
+def _seed_interval(g: pd.DataFrame, col: str) -> tuple[float, float, float]:
+    """Mean over a cell's pairs and a 95 % interval over training seeds.
+
+    One side with several runs: the bootstrap over its runs (of the rates averaged over the
+    other side's runs). Both sides: the pairs of a crossed design are not independent, so
+    the wider of the two one-way intervals (over pursuer runs, over evader runs).
+    """
+    mean = float(g[col].mean())
+    best: tuple[float, float] = (np.nan, np.nan)
+    for side in ("pursuers", "evaders"):
+        per = g.groupby(side, sort=False)[col].mean()
+        if len(per) > 1:
+            _, lo, hi = bootstrap_ci(per.tolist())
+            if np.isnan(best[0]) or hi - lo > best[1] - best[0]:
+                best = (lo, hi)
+    return mean, best[0], best[1]
+
+
+def crossplay_matrix(df: pd.DataFrame) -> pd.DataFrame:
+    """Per (pursuer algorithm, evader algorithm): ``pairs``, the runs on each side, and each
+    rate's mean over the cell's pairs with a 95 % interval over seeds (``_lo``, ``_hi``)."""
+    recs = []
+    for (pa, ea), g in df.groupby(["pursuers_algorithm", "evaders_algorithm"], sort=False):
+        rec: dict[str, Any] = {"pursuers_algorithm": pa, "evaders_algorithm": ea}
+        rec |= {"pairs": len(g), "pursuer_runs": g["pursuers"].nunique()}
+        rec["evader_runs"] = g["evaders"].nunique()
+        for col in RATES:
+            rec[col], rec[f"{col}_lo"], rec[f"{col}_hi"] = _seed_interval(g, col)
+        recs.append(rec)
+    return pd.DataFrame.from_records(recs)
+
+
+def _label(algo: str) -> str:
+    return paper.LABELS.get(algo, algo)
+
+
+def _ci(r: pd.Series, col: str, digits: int = 3) -> str:
+    return fmt_ci(float(r[col]), float(r[f"{col}_lo"]), float(r[f"{col}_hi"]), digits)
+
+
+def crossplay_table(df: pd.DataFrame) -> str:
+    """``crossplay.md``: the per-algorithm matrix (success rate, then collision rates), and
+    every pair."""
+    mat = crossplay_matrix(df)
+    pa = list(dict.fromkeys(df["pursuers_algorithm"]))
+    ea = list(dict.fromkeys(df["evaders_algorithm"]))
+    n = int(df["episodes"].max()) if len(df) else 0
+    lines = [
+        "# Cross-play: every pursuer policy against every evader policy",
+        "",
+        f"{n} paired episodes per pair (the same starts for every pair). Per algorithm pair: "
+        "mean over the pairs of training seeds [95 % bootstrap interval over seeds; none "
+        "with one seed per side]. Rows: pursuers; columns: evaders.",
+    ]
+    for col, what in (
+        ("success_rate", "Success rate (the pursuers capture)"),
+        ("collision_rate_pursuers", "Collision rate of the pursuers"),
+        ("collision_rate_evaders", "Collision rate of the evaders"),
+    ):
+        lines += [
+            "",
+            f"## {what}",
+            "",
+            "| pursuers \\ evaders | " + " | ".join(map(_label, ea)) + " |",
+        ]
+        lines.append("|---|" + "---|" * len(ea))
+        for p in pa:
+            cells = []
+            for e in ea:
+                r = mat[(mat["pursuers_algorithm"] == p) & (mat["evaders_algorithm"] == e)]
+                cells.append(_ci(r.iloc[0], col) if len(r) else "—")
+            lines.append(f"| {_label(p)} | " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        "## Every pair",
+        "",
+        "| pursuers | evaders | success rate [Wilson 95 %] | "
+        "first capture step | collision rate, pursuers | collision rate, evaders |",
+    ]
+    lines.append("|---|---|---|---|---|---|")
+    for _, r in df.iterrows():
+        lines.append(
+            f"| {r['pursuers']} | {r['evaders']} | {fmt_ci(r['success_rate'], r['lo'], r['hi'], 3)}"
+            f" | {fmt_ci(r['first_capture_step'], np.nan, np.nan, 1)} | "
+            f"{r['collision_rate_pursuers']:.3f} | {r['collision_rate_evaders']:.3f} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def crossplay_figure(df: pd.DataFrame) -> Figure:
+    """Heat-map of the per-algorithm success-rate matrix, each cell annotated with its
+    mean [interval]; rows pursuers, columns evaders."""
+    mat = crossplay_matrix(df)
+    pa = list(dict.fromkeys(df["pursuers_algorithm"]))
+    ea = list(dict.fromkeys(df["evaders_algorithm"]))
+    grid = np.full((len(pa), len(ea)), np.nan)
+    text = [["—"] * len(ea) for _ in pa]
+    for _, r in mat.iterrows():
+        i, j = pa.index(r["pursuers_algorithm"]), ea.index(r["evaders_algorithm"])
+        grid[i, j] = r["success_rate"]
+        text[i][j] = _ci(r, "success_rate", 2).replace(" [", "\n[")
+    fig = Figure(figsize=(1.6 * len(ea) + 2.4, 0.9 * len(pa) + 1.6), dpi=120, layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot(1, 1, 1)
+    im = ax.imshow(grid, vmin=0.0, vmax=1.0, cmap="viridis", aspect="auto")
+    for i in range(len(pa)):
+        for j in range(len(ea)):
+            dark = np.isnan(grid[i, j]) or grid[i, j] < 0.6
+            ax.text(
+                j,
+                i,
+                text[i][j],
+                ha="center",
+                va="center",
+                fontsize=8,
+                color="white" if dark else "black",
+            )
+    ax.set_xticks(range(len(ea)), [_label(a) for a in ea])
+    ax.set_yticks(range(len(pa)), [_label(a) for a in pa])
+    ax.set_xlabel("evaders")
+    ax.set_ylabel("pursuers")
+    fig.colorbar(im, ax=ax, label="success rate (capture)")
+    ax.set_title("Cross-play success rate (mean over seeds [95 % interval])", fontsize=10)
+    return fig
+
+
+def read_crossplay(path: str | Path) -> pd.DataFrame:
+    """``crossplay.csv`` back as written."""
+    text = ("pursuers", "evaders", "pursuers_algorithm", "evaders_algorithm")
+    types: dict[str, str] = {c: "str" for c in text}
+    types |= {"pursuers_seed": "Int64", "evaders_seed": "Int64"}
+    return pd.read_csv(path, dtype=types)[list(COLUMNS)]
+
+
+def write_crossplay(df: pd.DataFrame, out: str | Path) -> list[Path]:
+    """Write ``crossplay.csv`` and build the table and heat-map from it; returns the paths."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    csv = out / "crossplay.csv"
+    df[list(COLUMNS)].to_csv(csv, index=False)
+    return [csv, *rebuild_crossplay(out)]
+
+
+def rebuild_crossplay(out: str | Path) -> list[Path]:
+    """``crossplay.md`` and ``crossplay.png`` from ``out/crossplay.csv`` alone."""
+    out = Path(out)
+    df = read_crossplay(out / "crossplay.csv")
+    md, png = out / "crossplay.md", out / "crossplay.png"
+    md.write_text(crossplay_table(df))
+    crossplay_figure(df).savefig(png)
+    return [md, png]

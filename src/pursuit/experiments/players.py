@@ -1,0 +1,176 @@
+"""The players an evaluation suite meets (run folders or scripted names), shared by
+:mod:`pursuit.experiments.robustness` and :mod:`pursuit.experiments.crossplay`.
+
+A :class:`Contender` is one team of one command-line entry: its name as given, its
+algorithm (the run's player for that team, or the scripted name), its training seed, its
+training scenario and, for a run folder, the loaded policy (once).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+import difflib
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pursuit.config import ScenarioConfig, load_scenario, to_dict
+from pursuit.config.run import SCRIPTED
+from pursuit.errors import CheckpointError, UsageError
+from pursuit.policies.scripted import make_scripted
+from pursuit.training.runs import flatten, read_config
+
+#: Per-evaluation summary columns (means over episodes), in file order.
+METRICS = (
+    "success_rate",
+    "first_capture_step",
+    "capture_events",
+    "return_pursuers",
+    "return_evaders",
+    "collision_rate_pursuers",
+    "collision_rate_evaders",
+)
+
+
+@dataclass
+class Contender:
+    """One team of one player given on the command line."""
+
+    name: str  # as given: a run folder or a scripted name
+    team: str  # "pursuer" | "evader"
+    algorithm: str  # the run's player for ``team``, or the scripted name
+    seed: int | None  # the run's training seed; None for a scripted name
+    scenario: ScenarioConfig | None  # the run's training scenario
+    policy: Any = field(default=None, repr=False)  # pursuit.policies.policy.Policy, lazily
+
+    @property
+    def is_run(self) -> bool:
+        return self.scenario is not None
+
+    @property
+    def learned(self) -> bool:
+        """True when this team has networks (a learned team of a run folder)."""
+        return self.is_run and self.load().learner.teams.get(self.team) is not None
+
+    def load(self) -> Any:
+        from pursuit.policies.policy import load_policy
+
+        if self.policy is None:
+            self.policy = load_policy(self.name)
+        return self.policy
+
+    def player(self, cfg: ScenarioConfig, rng: np.random.Generator) -> Any:
+        """A team player for ``cfg``: a scripted name draws from ``rng`` (the evaluation's
+        shared generator, as :func:`pursuit.policies.evaluate.evaluate`); a run's scripted
+        team is a fresh copy of the one loaded, so every evaluation starts from its state."""
+        if not self.is_run:
+            return make_scripted(self.name, self.team, cfg, rng=rng)
+        from pursuit.policies.policy import compatibility
+
+        policy = self.load()
+        diff = compatibility(policy.scenario, cfg)
+        if diff:
+            raise CheckpointError(
+                f"{self.name}: trained for another scenario: "
+                + ", ".join(f"{k}: {x} → {y}" for k, (x, y) in diff.items())
+            )
+        p = policy.team(self.team)
+        return p if self.team in policy.learner.teams else copy.deepcopy(p)
+
+
+def contender(spec: str | Path, team: str, flag: str) -> Contender:
+    """The ``team`` of ``spec`` (a scripted name or a run folder); ``flag`` names the
+    command-line option in messages."""
+    if str(spec) in SCRIPTED:
+        return Contender(str(spec), team, str(spec), None, None)
+    path = Path(spec)
+    if not path.is_dir():
+        near = difflib.get_close_matches(str(spec), SCRIPTED, n=1)
+        hint = f"; did you mean {near[0]!r}?" if near else ""
+        raise UsageError(
+            f"{flag}: {str(spec)!r} is unknown{hint} (a run folder, or one of "
+            f"{', '.join(SCRIPTED)})"
+        )
+    run = read_config(path)
+    return Contender(str(spec), team, run.player(team), run.train.seed, run.scenario)
+
+
+def contenders(specs: Sequence[str | Path], team: str, flag: str) -> list[Contender]:
+    """:func:`contender` of each spec, duplicates dropped; an empty list is a UsageError."""
+    if not specs:
+        raise UsageError(f"{flag}: no players given (run folders or {', '.join(SCRIPTED)})")
+    return [contender(s, team, flag) for s in dict.fromkeys(str(s) for s in specs)]
+
+
+def common_scenario(
+    players: Sequence[Contender],
+    scenario: str | Path | ScenarioConfig | None = None,
+    overrides: Mapping[str, Any] | None = None,
+) -> ScenarioConfig:
+    """The one scenario every run folder among ``players`` was trained in (or ``scenario``
+    if given, else ``paper`` for scripted players only), with ``overrides``. Runs of
+    different scenarios are a UsageError naming two of them and the fields that differ."""
+    runs = [c for c in players if c.scenario is not None]
+    for c in runs[1:]:
+        a, b = flatten(to_dict(runs[0].scenario)), flatten(to_dict(c.scenario))
+        diff = {k: (a.get(k), b.get(k)) for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)}
+        if diff:
+            fields = ", ".join(f"{k}: {x} vs {y}" for k, (x, y) in diff.items())
+            raise UsageError(
+                f"runs {runs[0].name} and {c.name} were trained in different scenarios "
+                f"({fields}); evaluate them in separate calls"
+            )
+    if scenario is None:
+        scenario = runs[0].scenario if runs else "paper"
+    assert scenario is not None
+    return load_scenario(scenario, **dict(overrides or {}))
+
+
+def check_seeds(players: Sequence[Contender], flag: str) -> None:
+    """Refuse two run folders of one algorithm with the same training seed: a group's
+    interval is over seeds, so the same seed twice would count one replicate twice."""
+    seen: dict[tuple[str, int], str] = {}
+    for c in players:
+        if c.seed is None:
+            continue
+        key = (c.algorithm, c.seed)
+        if key in seen:
+            raise UsageError(
+                f"{flag}: {seen[key]} and {c.name} are both {c.algorithm} with training seed "
+                f"{c.seed}; a group's runs must differ in seed"
+            )
+        seen[key] = c.name
+
+
+def summary(rows: Mapping[str, np.ndarray]) -> dict[str, float]:
+    """:data:`METRICS` of one evaluation's per-episode rows (means over its episodes; the
+    first-capture step over the episodes with a capture, NaN if none)."""
+    fc = np.asarray(rows["first_capture_step"], np.float64)
+    return {
+        "success_rate": float(np.mean(rows["success"])),
+        "first_capture_step": float(fc[~np.isnan(fc)].mean()) if (~np.isnan(fc)).any() else np.nan,
+        "capture_events": float(np.mean(rows["capture_events"])),
+        "return_pursuers": float(np.mean(rows["return_pursuers"])),
+        "return_evaders": float(np.mean(rows["return_evaders"])),
+        "collision_rate_pursuers": float(np.mean(rows["collided_pursuers"])),
+        "collision_rate_evaders": float(np.mean(rows["collided_evaders"])),
+    }
+
+
+@contextlib.contextmanager
+def one_torch_thread() -> Iterator[None]:
+    """Run torch on one thread inside: evaluation's matmuls are tiny ((n, 1000, 64)), and
+    extra intra-op threads only spin against the env's numba threads (measured 0.2 ms vs
+    4–24 ms per layer on this 2-core machine under load)."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
