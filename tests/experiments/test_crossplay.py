@@ -1,0 +1,134 @@
+"""`pursuit crossplay`: the expected order on scripted policies, each cell equals
+`evaluate` on its pair, the per-algorithm matrix averages seeds with intervals, outputs
+rebuild from the CSV, bad input exits 2."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from pursuit.cli import main
+from pursuit.experiments.crossplay import (
+    COLUMNS,
+    crossplay_matrix,
+    evaluate_crossplay,
+    read_crossplay,
+    rebuild_crossplay,
+    write_crossplay,
+)
+from pursuit.experiments.players import one_torch_thread
+from pursuit.policies.evaluate import evaluate
+
+SEED = 2021
+EVADERS = ["flee", "still", "random", "greedy"]
+
+
+@pytest.fixture(scope="module")
+def scripted() -> pd.DataFrame:
+    return evaluate_crossplay(["greedy", "random"], EVADERS, episodes=200, seed=SEED)
+
+
+def test_greedy_pursuers_beat_random_ones_against_every_scripted_evader(scripted) -> None:
+    rate = scripted.set_index(["pursuers", "evaders"])["success_rate"]
+    for e in EVADERS:
+        assert rate["greedy", e] >= rate["random", e], e
+        if rate["random", e] < 1.0:  # (greedy evaders run into any pursuers: both 1.0)
+            assert rate["greedy", e] > rate["random", e], e
+
+
+def test_each_cell_equals_evaluate_on_its_pair(scripted, trained_runs) -> None:
+    run = str(trained_runs["maddpg_s0"])
+    df = evaluate_crossplay([run, "random"], [run, "random"], episodes=60, seed=SEED)
+    both = pd.concat([df, scripted.assign(episodes=200)])
+    for _, r in both.iterrows():
+        n = int(r["episodes"])
+        with one_torch_thread():
+            s = evaluate(r["pursuers"], r["evaders"], episodes=n, seed=SEED).summary
+        assert r["success_rate"] == s["success_rate"]["mean"], (r["pursuers"], r["evaders"])
+        assert (r["lo"], r["hi"]) == (s["success_rate"]["lo"], s["success_rate"]["hi"])
+        for k in ("collision_rate_pursuers", "collision_rate_evaders"):
+            assert r[k] == s[k]["mean"]
+
+
+def test_the_algorithm_matrix_averages_over_seeds(trained_runs) -> None:
+    runs = [str(trained_runs[k]) for k in ("maddpg_s0", "maddpg_s1", "imddpg_s0")]
+    df = evaluate_crossplay(runs, ["flee", "still"], episodes=30, seed=SEED)
+    assert list(df["pursuers_seed"]) == [0, 0, 1, 1, 0, 0]
+    mat = crossplay_matrix(df).set_index(["pursuers_algorithm", "evaders_algorithm"])
+    cell = mat.loc[("maddpg", "flee")]
+    pairs = df[(df["pursuers_algorithm"] == "maddpg") & (df["evaders"] == "flee")]
+    assert cell["pairs"] == 2 and cell["success_rate"] == pytest.approx(
+        pairs["success_rate"].mean()
+    )
+    assert cell["success_rate_lo"] <= cell["success_rate"] <= cell["success_rate_hi"]
+    assert math.isnan(mat.loc[("imddpg", "flee"), "success_rate_lo"])  # one seed: no interval
+
+
+def test_crossed_seeds_take_the_wider_one_way_interval() -> None:
+    """Both sides with two runs: the interval is over seeds of one side, never over the
+    four pairs as if they were independent."""
+    rates = {("p0", "e0"): 0.1, ("p0", "e1"): 0.9, ("p1", "e0"): 0.2, ("p1", "e1"): 0.8}
+    df = pd.DataFrame(
+        [
+            {"pursuers": p, "evaders": e, "success_rate": v, "pursuers_algorithm": "a"}
+            | {"evaders_algorithm": "b", "collision_rate_pursuers": 0.0}
+            | {"collision_rate_evaders": 0.0}
+            for (p, e), v in rates.items()
+        ]
+    )
+    cell = crossplay_matrix(df).iloc[0]
+    assert cell["success_rate"] == pytest.approx(0.5)
+    # per evader run: 0.15 and 0.85 (wide); per pursuer run: 0.5 and 0.5 (no spread)
+    assert cell["success_rate_lo"] == pytest.approx(0.15)
+    assert cell["success_rate_hi"] == pytest.approx(0.85)
+
+
+def test_cli_writes_outputs_with_names_as_given(trained_runs, tmp_path: Path, capsys) -> None:
+    run = str(trained_runs["maddpg_s0"])
+    out = tmp_path / "cp"
+    args = ["--pursuers", run, "greedy", "--evaders", run, "flee", "--episodes", "20"]
+    code = main(["crossplay", *args, "--out", str(out), "--no-progress"])
+    stdout = capsys.readouterr().out
+    assert code == 0
+    for name in ("crossplay.csv", "crossplay.md", "crossplay.png"):
+        assert (out / name).is_file() and str(out / name) in stdout
+    df = pd.read_csv(out / "crossplay.csv")
+    assert list(df.columns[:6]) == ["pursuers", "evaders", "success_rate", "lo", "hi", "episodes"]
+    assert list(zip(df["pursuers"], df["evaders"])) == [
+        (run, run),
+        (run, "flee"),
+        ("greedy", run),
+        ("greedy", "flee"),
+    ]
+    md = (out / "crossplay.md").read_text()
+    assert "| MADDPG |" in md and "Collision rate of the pursuers" in md
+    back = read_crossplay(out / "crossplay.csv")
+    pd.testing.assert_frame_equal(back, df[list(COLUMNS)], check_dtype=False)
+    (out / "crossplay.md").unlink()
+    rebuild_crossplay(out)
+    assert (out / "crossplay.md").read_text() == md
+    assert (
+        write_crossplay(back, tmp_path / "again")[0].read_text()
+        == (out / "crossplay.csv").read_text()
+    )
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--pursuers", "greedyy", "--evaders", "flee"], "--pursuers: 'greedyy' is unknown"),
+        (["--pursuers", "greedy", "--evaders", "flee", "--episodes", "0"], "--episodes: 0"),
+        (["--pursuers", "--evaders", "flee"], "--pursuers"),
+        (["--pursuers", "greedy", "--evaders", "flee", "--set", "num_obstacles=-1"], "num_obst"),
+    ],
+)
+def test_cli_bad_input_exits_2(capsys, args, message) -> None:
+    try:
+        code = main(["crossplay", *args, "--out", "x", "--no-progress"])
+    except SystemExit as exc:  # argparse's own errors
+        code = int(exc.code or 0)
+    err = capsys.readouterr().err
+    assert code == 2 and message in err and "Traceback" not in err

@@ -1,0 +1,281 @@
+"""`pursuit robustness`: level 0 of every family is the unperturbed evaluation, runs group
+into curves over seeds, the worst attack is the worst, outputs rebuild from the CSV alone,
+and bad input exits 2 naming what is wrong."""
+
+from __future__ import annotations
+
+import math
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from pursuit.cli import main
+from pursuit.errors import ConfigError, UsageError
+from pursuit.experiments.players import one_torch_thread
+from pursuit.experiments.robustness import (
+    COLUMNS,
+    FAMILIES,
+    evaluate_robustness,
+    load_robustness,
+    with_worst_case,
+)
+from pursuit.experiments.robustness_view import (
+    aggregate,
+    read_robustness,
+    rebuild_robustness,
+    write_robustness,
+)
+from pursuit.policies.evaluate import evaluate
+
+SEED = 2021
+#: Every family at its unperturbed level only (shift: the paper scenario's own values).
+LEVEL_ZERO = {
+    "families": list(FAMILIES),
+    "obs_noise": [0.0],
+    "ray_noise": [0.0],
+    "ray_dropout": [0.0],
+    "action_noise": [0.0],
+    "attack_sample": [0.0],
+    "attack_pgd": [0.0],
+    "shift": {"obstacle_speed": [0.0], "num_obstacles": [2], "evader.max_speed": [1.3]},
+}
+REQUIRED = [
+    *("family", "level", "algorithm", "seed", "run", "success_rate", "first_capture_step"),
+    *("return_pursuers", "return_evaders", "collision_rate_pursuers", "collision_rate_evaders"),
+]
+
+
+def _expected(pursuers: str, evaders: str, episodes: int) -> dict[str, float]:
+    with one_torch_thread():
+        s = evaluate(pursuers, evaders, episodes=episodes, seed=SEED).summary
+    return {
+        "success_rate": s["success_rate"]["mean"],
+        "first_capture_step": s["first_capture_step"]["mean"],
+        "capture_events": s["capture_events"]["mean"],
+        "return_pursuers": s["return_pursuers"]["mean"],
+        "return_evaders": s["return_evaders"]["mean"],
+        "collision_rate_pursuers": s["collision_rate_pursuers"]["mean"],
+        "collision_rate_evaders": s["collision_rate_evaders"]["mean"],
+    }
+
+
+def _same(row: pd.Series, want: dict[str, float]) -> None:
+    for k, v in want.items():
+        got = float(row[k])
+        assert (math.isnan(got) and math.isnan(v)) or got == pytest.approx(v, rel=1e-12), (
+            k,
+            got,
+            v,
+        )
+
+
+@pytest.mark.parametrize("side", ["pursuers", "evaders"])
+def test_every_family_at_level_zero_is_the_unperturbed_evaluation(trained_runs, side) -> None:
+    run = str(trained_runs["maddpg_s0"])
+    cfg = load_robustness(LEVEL_ZERO)
+    df = evaluate_robustness([run], side, "own", episodes=40, seed=SEED, config=cfg)
+    want = _expected(run, run, 40)
+    assert set(df["family"]) == {"clean", "attack_worst", *FAMILIES}
+    assert len(df) == 1 + 5 + 2 + 3 + 1  # clean, 5 one-level families, 2 PGD, 3 shifts, worst
+    for _, row in df.iterrows():
+        _same(row, want)
+
+
+def test_level_zero_with_scripted_players_sharing_a_random_stream() -> None:
+    """A scripted victim against a `random` opponent: the opponent's generator is made afresh
+    for every level exactly as evaluate makes it, so level 0 matches bit for bit."""
+    cfg = load_robustness({**LEVEL_ZERO, "families": ["obs_noise", "ray_dropout", "shift"]})
+    df = evaluate_robustness(["greedy"], "pursuers", "random", episodes=50, seed=SEED, config=cfg)
+    want = _expected("greedy", "random", 50)
+    for _, row in df.iterrows():
+        _same(row, want)
+    ev = evaluate_robustness(["random"], "evaders", "greedy", episodes=50, seed=SEED, config=cfg)
+    for _, row in ev.iterrows():
+        _same(row, want)
+
+
+def test_runs_group_by_algorithm_with_intervals_over_seeds(trained_runs, tmp_path: Path) -> None:
+    runs = [str(trained_runs[k]) for k in ("maddpg_s0", "maddpg_s1", "imddpg_s0")]
+    cfg = load_robustness({"families": ["obs_noise", "attack_pgd"], "obs_noise": [0, 1.0]})
+    cfg = load_robustness(cfg, {"attack_pgd": [0.2], "pgd_attacks": ["min_q"]})
+    df = evaluate_robustness(runs, "pursuers", "flee", episodes=30, seed=SEED, config=cfg)
+    assert set(REQUIRED) <= set(df.columns)
+    assert list(df["seed"][df["family"] == "clean"]) == [0, 1, 0]
+    agg = aggregate(df)
+    noisy = agg[(agg["family"] == "obs_noise") & (agg["level"] == 1.0)].set_index("algorithm")
+    assert noisy.loc["maddpg", "seeds"] == 2 and noisy.loc["imddpg", "seeds"] == 1
+    per_seed = df[(df["family"] == "obs_noise") & (df["level"] == 1.0)]
+    mean = per_seed[per_seed["algorithm"] == "maddpg"]["success_rate"].mean()
+    assert noisy.loc["maddpg", "success_rate"] == pytest.approx(mean)
+    lo, hi = noisy.loc["maddpg", ["success_rate_lo", "success_rate_hi"]]
+    assert lo <= mean <= hi
+    assert math.isnan(noisy.loc["imddpg", "success_rate_lo"])  # one seed: no interval
+    paths = write_robustness(df, tmp_path)
+    assert [p.name for p in paths] == [
+        "robustness.csv",
+        "robustness.md",
+        "robustness.png",
+        "robustness.pdf",
+    ]
+    md = (tmp_path / "robustness.md").read_text()
+    assert "## obs_noise" in md and "## attack_pgd: min_q" in md and "## attack_worst" in md
+    assert "collision rate, pursuers" in md and "MADDPG | 2 |" in md
+    back = read_robustness(tmp_path / "robustness.csv")
+    pd.testing.assert_frame_equal(back, df[list(COLUMNS)], check_dtype=False)
+    (tmp_path / "robustness.md").unlink()
+    rebuild_robustness(tmp_path)  # the report path: from the CSV alone
+    assert (tmp_path / "robustness.md").read_text() == md
+
+
+def test_worst_case_is_the_lowest_for_pursuers_and_the_highest_for_evaders() -> None:
+    rows = []
+    for side in ("pursuers", "evaders"):
+        for fam, var, rate in (
+            ("attack_sample", "", 0.5),
+            ("attack_pgd", "mad", 0.3),
+            ("attack_pgd", "min_q", 0.7),
+        ):
+            rows.append(
+                {c: "" for c in COLUMNS}
+                | {"family": fam, "variant": var, "level": 0.1, "run": side, "side": side}
+                | {"success_rate": rate, "algorithm": "maddpg", "seed": 0, "episodes": 10}
+            )
+    df = with_worst_case(pd.DataFrame(rows))
+    worst = df[df["family"] == "attack_worst"].set_index("run")
+    assert worst.loc["pursuers", "success_rate"] == 0.3
+    assert worst.loc["pursuers", "worst_of"] == "attack_pgd:mad"
+    assert worst.loc["evaders", "success_rate"] == 0.7
+    assert worst.loc["evaders", "worst_of"] == "attack_pgd:min_q"
+    pd.testing.assert_frame_equal(with_worst_case(df), df)  # idempotent
+
+
+def test_scripted_victims_skip_the_attacks_with_a_note() -> None:
+    notes: list[str] = []
+    cfg = load_robustness({"families": ["obs_noise", "attack_sample"], "obs_noise": [0.5]})
+    df = evaluate_robustness(
+        ["greedy"], "pursuers", "flee", episodes=20, config=cfg, log=notes.append
+    )
+    assert set(df["family"]) == {"clean", "obs_noise"}
+    assert any("attack_sample" in n and "greedy" in n for n in notes)
+
+
+def test_perturbation_moves_the_numbers(trained_runs) -> None:
+    """Not a no-op: strong noise changes what a trained policy achieves."""
+    run = str(trained_runs["maddpg_s0"])
+    cfg = load_robustness({"families": ["action_noise", "obs_noise"], "action_noise": [1.0]})
+    cfg = load_robustness(cfg, {"obs_noise": [2.0]})
+    df = evaluate_robustness([run], "pursuers", "flee", episodes=40, config=cfg)
+    clean = df[df["family"] == "clean"].iloc[0]
+    for fam in ("action_noise", "obs_noise"):
+        row = df[df["family"] == fam].iloc[0]
+        assert row["return_pursuers"] != clean["return_pursuers"]
+
+
+# --------------------------------------------------------------------------- configuration
+def test_config_validation_names_key_value_and_range(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match=r"robustness\.obs_noise\[1\].*-0\.1.*\[0, inf\)"):
+        load_robustness({"obs_noise": [0.0, -0.1]})
+    with pytest.raises(ConfigError, match=r"robustness\.families\[0\].*obs_nosie.*obs_noise"):
+        load_robustness({"families": ["obs_nosie"]})
+    with pytest.raises(ConfigError, match=r"robustness\.pgd_stpes.*pgd_steps"):
+        load_robustness({"pgd_stpes": 3})
+    with pytest.raises(ConfigError, match=r"robustness\.ray_dropout\[0\].*\[0, 1\]"):
+        load_robustness({"ray_dropout": [1.5]})
+    with pytest.raises(ConfigError, match=r"robustness\.shift\.num_pursuers.*observation"):
+        load_robustness({"shift": {"num_pursuers": [4]}})
+    with pytest.raises(ConfigError, match=r"robustness\.obs_noise.*no levels"):
+        load_robustness({"obs_noise": []})
+    path = tmp_path / "r.toml"
+    path.write_text("[robustness]\nobs_noise = [0.0, 0.3]\npgd_steps = 4\n")
+    cfg = load_robustness(path, {"pgd_steps": 2})
+    assert cfg.obs_noise == (0.0, 0.3) and cfg.pgd_steps == 2
+    assert cfg.levels("attack_pgd")[0] == ("mad", 0.0)
+
+
+def test_an_unknown_shift_field_fails_at_evaluation_naming_it() -> None:
+    cfg = load_robustness({"families": ["shift"], "shift": {"obstacle_sped": [0.1]}})
+    with pytest.raises(ConfigError, match=r"robustness\.shift\.obstacle_sped.*obstacle_speed"):
+        evaluate_robustness(["greedy"], "pursuers", "flee", episodes=5, config=cfg)
+
+
+# --------------------------------------------------------------------------- the command
+def _cli(capsys, *args: str) -> tuple[int, str, str]:
+    try:
+        code = main(["robustness", *args, "--no-progress"])
+    except SystemExit as exc:  # argparse's own errors (exit 2 too)
+        code = int(exc.code or 0)
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_cli_writes_the_outputs_and_says_where(trained_runs, tmp_path: Path, capsys) -> None:
+    runs = [str(trained_runs["maddpg_s0"]), str(trained_runs["maddpg_s1"])]
+    out = tmp_path / "rb"
+    code, stdout, _ = _cli(
+        capsys, "--runs", *runs, "--side", "pursuers", "--episodes", "10",
+        "--families", "obs_noise,ray_dropout", "--set", "obs_noise=[0, 0.5]",
+        "--set", "ray_dropout=[0.5]", "--out", str(out),
+    )  # fmt: skip
+    assert code == 0
+    for name in ("robustness.csv", "robustness.md", "robustness.png", "robustness.pdf"):
+        assert (out / name).is_file() and str(out / name) in stdout
+    df = pd.read_csv(out / "robustness.csv")
+    assert sorted(set(df["family"])) == ["clean", "obs_noise", "ray_dropout"]
+    assert list(df["run"].unique()) == runs  # names as given
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--families", "obs_noise,warp"], "robustness.families[1]: 'warp'"),
+        (["--set", "obs_noise=[0, -0.5]"], "robustness.obs_noise[1]: -0.5 is out of range"),
+        (["--set", "shift={num_obstacles=[-2]}"], "robustness.shift.num_obstacles[0]"),
+        (["--opponent", "fleee"], "--opponent: 'fleee' is unknown; did you mean 'flee'?"),
+    ],
+)
+def test_cli_bad_input_exits_2_naming_it(trained_runs, capsys, args, message) -> None:
+    run = str(trained_runs["maddpg_s0"])
+    code, _, err = _cli(capsys, "--runs", run, "--side", "pursuers", "--out", "x", *args)
+    assert code == 2, err
+    assert message in err
+    assert "Traceback" not in err
+
+
+def test_cli_runs_of_different_scenarios_exit_2(trained_runs, tmp_path: Path, capsys) -> None:
+    other = tmp_path / "moving"
+    shutil.copytree(trained_runs["maddpg_s1"], other)
+    cfg = (other / "config.toml").read_text()
+    (other / "config.toml").write_text(cfg.replace("obstacle_speed = 0.0", "obstacle_speed = 0.05"))
+    run = str(trained_runs["maddpg_s0"])
+    code, _, err = _cli(capsys, "--runs", run, str(other), "--side", "pursuers", "--out", "x")
+    assert code == 2 and "Traceback" not in err
+    assert run in err and str(other) in err and "obstacle_speed: 0.0 vs 0.05" in err
+
+
+def test_cli_empty_and_duplicate_seed_run_lists_exit_2(trained_runs, tmp_path, capsys) -> None:
+    code, _, err = _cli(capsys, "--runs", "--side", "pursuers", "--out", "x")
+    assert code == 2 and "--runs" in err
+    with pytest.raises(UsageError, match="--runs: no players given"):
+        evaluate_robustness([], "pursuers", "flee")
+    twin = tmp_path / "twin"
+    shutil.copytree(trained_runs["maddpg_s0"], twin)
+    run = str(trained_runs["maddpg_s0"])
+    code, _, err = _cli(capsys, "--runs", run, str(twin), "--side", "pursuers", "--out", "x")
+    assert code == 2 and "training seed 0" in err and "Traceback" not in err
+    code, _, err = _cli(capsys, "--runs", "greedy", "--side", "pursuers", "--out", "x")
+    assert code == 2 and "--opponent own" in err
+
+
+def test_the_scripted_victim_levels_match_numpy_draws() -> None:
+    """Perturbation streams are common random numbers: the same for every policy."""
+    from pursuit.policies.perturb import generators
+
+    a, _ = generators(SEED, "obs_noise//0.5")
+    b, _ = generators(SEED, "obs_noise//0.5")
+    c, _ = generators(SEED, "obs_noise//1.0")
+    x, y, z = (g.standard_normal(4) for g in (a, b, c))
+    np.testing.assert_array_equal(x, y)
+    assert not np.array_equal(x, z)
