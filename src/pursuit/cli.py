@@ -270,7 +270,11 @@ def _add_robustness_parsers(sub: Any) -> None:
     )
     p.add_argument("--episodes", type=int, default=1000)
     p.add_argument("--seed", type=int, default=2021, help="evaluation seed (default 2021)")
-    p.add_argument("--families", help="comma-separated families (default: all)")
+    p.add_argument(
+        "--families",
+        help="comma-separated: obs_noise, ray_noise, ray_dropout, action_noise, attack_sample, "
+        "attack_pgd, shift (default: all)",
+    )
     p.add_argument("--config", help="a TOML file with a [robustness] table")
     p.add_argument(
         "--set",
@@ -301,7 +305,13 @@ def _add_robustness_parsers(sub: Any) -> None:
     p.add_argument("--episodes", type=int, default=1000)
     p.add_argument("--seed", type=int, default=2021, help="evaluation seed (default 2021)")
     p.add_argument("--scenario", help="scenario preset or TOML (default: the runs' own)")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="scenario override, e.g. --set obstacle_speed=0.05",
+    )
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(handler=_cmd_crossplay)

@@ -125,9 +125,9 @@ def test_cli_writes_outputs_with_names_as_given(trained_runs, tmp_path: Path, ca
         (["--pursuers", "greedy", "--evaders", "flee", "--set", "num_obstacles=-1"], "num_obst"),
     ],
 )
-def test_cli_bad_input_exits_2(capsys, args, message) -> None:
+def test_cli_bad_input_exits_2(tmp_path, capsys, args, message) -> None:
     try:
-        code = main(["crossplay", *args, "--out", "x", "--no-progress"])
+        code = main(["crossplay", *args, "--out", str(tmp_path / "x"), "--no-progress"])
     except SystemExit as exc:  # argparse's own errors
         code = int(exc.code or 0)
     err = capsys.readouterr().err

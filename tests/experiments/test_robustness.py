@@ -236,9 +236,11 @@ def test_cli_writes_the_outputs_and_says_where(trained_runs, tmp_path: Path, cap
         (["--opponent", "fleee"], "--opponent: 'fleee' is unknown; did you mean 'flee'?"),
     ],
 )
-def test_cli_bad_input_exits_2_naming_it(trained_runs, capsys, args, message) -> None:
-    run = str(trained_runs["maddpg_s0"])
-    code, _, err = _cli(capsys, "--runs", run, "--side", "pursuers", "--out", "x", *args)
+def test_cli_bad_input_exits_2_naming_it(trained_runs, tmp_path, capsys, args, message) -> None:
+    run, out = str(trained_runs["maddpg_s0"]), str(tmp_path / "x")
+    code, _, err = _cli(
+        capsys, "--runs", run, "--side", "pursuers", "--episodes", "5", "--out", out, *args
+    )
     assert code == 2, err
     assert message in err
     assert "Traceback" not in err
@@ -249,27 +251,32 @@ def test_cli_runs_of_different_scenarios_exit_2(trained_runs, tmp_path: Path, ca
     shutil.copytree(trained_runs["maddpg_s1"], other)
     cfg = (other / "config.toml").read_text()
     (other / "config.toml").write_text(cfg.replace("obstacle_speed = 0.0", "obstacle_speed = 0.05"))
-    run = str(trained_runs["maddpg_s0"])
-    code, _, err = _cli(capsys, "--runs", run, str(other), "--side", "pursuers", "--out", "x")
+    run, out = str(trained_runs["maddpg_s0"]), str(tmp_path / "x")
+    code, _, err = _cli(
+        capsys, "--runs", run, str(other), "--side", "pursuers", "--episodes", "5", "--out", out
+    )
     assert code == 2 and "Traceback" not in err
     assert run in err and str(other) in err and "obstacle_speed: 0.0 vs 0.05" in err
 
 
 def test_cli_empty_and_duplicate_seed_run_lists_exit_2(trained_runs, tmp_path, capsys) -> None:
-    code, _, err = _cli(capsys, "--runs", "--side", "pursuers", "--out", "x")
+    x = str(tmp_path / "x")
+    code, _, err = _cli(capsys, "--runs", "--side", "pursuers", "--out", x)
     assert code == 2 and "--runs" in err
     with pytest.raises(UsageError, match="--runs: no players given"):
         evaluate_robustness([], "pursuers", "flee")
     twin = tmp_path / "twin"
     shutil.copytree(trained_runs["maddpg_s0"], twin)
     run = str(trained_runs["maddpg_s0"])
-    code, _, err = _cli(capsys, "--runs", run, str(twin), "--side", "pursuers", "--out", "x")
+    code, _, err = _cli(
+        capsys, "--runs", run, str(twin), "--side", "pursuers", "--episodes", "5", "--out", x
+    )
     assert code == 2 and "training seed 0" in err and "Traceback" not in err
-    code, _, err = _cli(capsys, "--runs", "greedy", "--side", "pursuers", "--out", "x")
+    code, _, err = _cli(capsys, "--runs", "greedy", "--side", "pursuers", "--out", x)
     assert code == 2 and "--opponent own" in err
 
 
-def test_the_scripted_victim_levels_match_numpy_draws() -> None:
+def test_perturbation_streams_are_common_random_numbers() -> None:
     """Perturbation streams are common random numbers: the same for every policy."""
     from pursuit.policies.perturb import generators
 

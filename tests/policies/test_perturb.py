@@ -90,8 +90,16 @@ def test_action_noise_has_its_sigma_and_is_clipped() -> None:
 
 # --------------------------------------------------------------------------- white-box set-up
 def _policy(algo: str) -> Policy:
+    """An untrained learner whose online critics have drifted from their targets (as in
+    training), so an attack reading the wrong critic shows."""
     run = load_run("smoke", overrides={"pursuers": algo, "evaders": "maddpg"})
-    return Policy(run, Learner(run, seed=3), Path(f"untrained-{algo}"))
+    learner = Learner(run, seed=3)
+    gen = torch.Generator().manual_seed(0)
+    with torch.no_grad():
+        for team in learner.teams.values():
+            for w in team.critic.parameters():
+                w.add_(0.3 * w.abs().mean() * torch.randn(w.shape, generator=gen))
+    return Policy(run, learner, Path(f"untrained-{algo}"))
 
 
 def _observations(n: int = 256, steps: int = 4) -> dict[str, np.ndarray]:

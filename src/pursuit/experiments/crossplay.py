@@ -229,20 +229,20 @@ def read_crossplay(path: str | Path) -> pd.DataFrame:
     return pd.read_csv(path, dtype=types)[list(COLUMNS)]
 
 
-def write_crossplay(df: pd.DataFrame, out: str | Path) -> list[Path]:
-    """Write ``crossplay.csv`` and build the table and heat-map from it; returns the paths."""
+def write_crossplay(df: pd.DataFrame, out: str | Path, name: str = "crossplay") -> list[Path]:
+    """Write ``<name>.csv`` and build the table and heat-map from it; returns the paths."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    csv = out / "crossplay.csv"
+    csv = out / f"{name}.csv"
     df[list(COLUMNS)].to_csv(csv, index=False)
-    return [csv, *rebuild_crossplay(out)]
+    return [csv, *rebuild_crossplay(out, name)]
 
 
-def rebuild_crossplay(out: str | Path) -> list[Path]:
-    """``crossplay.md`` and ``crossplay.png`` from ``out/crossplay.csv`` alone."""
+def rebuild_crossplay(out: str | Path, name: str = "crossplay") -> list[Path]:
+    """``<name>.md`` and ``<name>.png`` from ``out/<name>.csv`` alone."""
     out = Path(out)
-    df = read_crossplay(out / "crossplay.csv")
-    md, png = out / "crossplay.md", out / "crossplay.png"
+    df = read_crossplay(out / f"{name}.csv")
+    md, png = out / f"{name}.md", out / f"{name}.png"
     md.write_text(crossplay_table(df))
     crossplay_figure(df).savefig(png)
     return [md, png]

@@ -19,7 +19,7 @@ import types
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, get_args
 
 import pandas as pd
 
@@ -41,7 +41,7 @@ from pursuit.policies.perturb import ATTACKS, PGD_KINDS, Perturbation, WhiteBox,
 Family = Literal[
     "obs_noise", "ray_noise", "ray_dropout", "action_noise", "attack_sample", "attack_pgd", "shift"
 ]
-FAMILIES: tuple[str, ...] = Family.__args__  # type: ignore[attr-defined]
+FAMILIES: tuple[str, ...] = get_args(Family)
 SIDES = {"pursuers": "pursuer", "evaders": "evader", "pursuer": "pursuer", "evader": "evader"}
 #: Columns of ``robustness.csv``, in file order.
 COLUMNS = (

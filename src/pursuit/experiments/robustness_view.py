@@ -106,7 +106,8 @@ def robustness_table(df: pd.DataFrame) -> str:
         f"Opponent: {opp}. {int(df['episodes'].max()) if len(df) else 0} paired episodes per "
         "evaluation (the same starts for every policy and level). Mean over training seeds "
         "[95 % bootstrap interval over seeds; none with one seed]. Only the "
-        f"{side} are perturbed, except in `shift`.",
+        f"{side} are perturbed, except in `shift`. Success rate: the share of episodes with a "
+        "capture (higher is better for pursuers, lower for evaders).",
     ]
     head = (
         "| {lv} | algorithm | seeds | success rate | first capture step | "
@@ -195,23 +196,22 @@ def robustness_figure(df: pd.DataFrame) -> Figure:
     return fig
 
 
-def write_robustness(df: pd.DataFrame, out: str | Path) -> list[Path]:
-    """Write ``robustness.csv`` and build the table and figure from it; returns the paths."""
+def write_robustness(df: pd.DataFrame, out: str | Path, name: str = "robustness") -> list[Path]:
+    """Write ``<name>.csv`` and build the table and figure from it; returns the paths."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    csv = out / "robustness.csv"
+    csv = out / f"{name}.csv"
     df[list(COLUMNS)].to_csv(csv, index=False)
-    return [csv, *rebuild_robustness(out)]
+    return [csv, *rebuild_robustness(out, name)]
 
 
-def rebuild_robustness(out: str | Path) -> list[Path]:
-    """``robustness.md`` and ``robustness.png``/``.pdf`` from ``out/robustness.csv`` alone."""
+def rebuild_robustness(out: str | Path, name: str = "robustness") -> list[Path]:
+    """``<name>.md`` and ``<name>.png``/``.pdf`` from ``out/<name>.csv`` alone."""
     out = Path(out)
-    df = read_robustness(out / "robustness.csv")
-    md = out / "robustness.md"
-    md.write_text(robustness_table(df))
+    df = read_robustness(out / f"{name}.csv")
+    paths = [out / f"{name}.md", out / f"{name}.png", out / f"{name}.pdf"]
+    paths[0].write_text(robustness_table(df))
     fig = robustness_figure(df)
-    paths = [md, out / "robustness.png", out / "robustness.pdf"]
     for p in paths[1:]:
         fig.savefig(p)
     return paths

@@ -136,7 +136,10 @@ def attack_sample(
 ) -> torch.Tensor:
     """Algorithm 1's choice as a perturbation δ (E, n, D) of the scaled observation ``s``:
     among δ = 0 and ``candidates`` draws ε·N(0, I), per agent and env, the one whose action
-    minimises Q' (:meth:`WhiteBox.q`); δ = 0 wins ties."""
+    minimises Q' (:meth:`WhiteBox.q`); δ = 0 wins ties. ε = 0 returns δ = 0 at once (every
+    candidate is the true observation)."""
+    if eps == 0.0:
+        return torch.zeros_like(s)
     e, n, d = s.shape
     noise = torch.randn((candidates, e, n, d), generator=gen, device=s.device)
     delta = torch.cat([torch.zeros_like(noise[:1]), eps * noise])  # (C, E, n, D)
