@@ -188,7 +188,7 @@ def attack_pgd(
     alpha = step_size * eps / steps
     best, best_gain = delta, torch.full(s.shape[:2], -torch.inf, device=s.device)
     for k in range(steps + 1):
-        with torch.enable_grad():
+        with torch.set_grad_enabled(k < steps):  # the last iterate is only scored
             d = delta.detach().requires_grad_(k < steps)
             g = gain(d)
             grad = torch.autograd.grad(g.sum(), d)[0] if k < steps else None
