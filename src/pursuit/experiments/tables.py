@@ -24,7 +24,7 @@ ALGOS = paper.ALGOS
 
 def read_metrics(run_dir: Path) -> pd.DataFrame | None:
     path = run_dir / "metrics.csv"
-    return pd.read_csv(path) if path.is_file() else None
+    return pd.read_csv(path, float_precision="round_trip") if path.is_file() else None
 
 
 def training_stats(m: pd.DataFrame, window: float, smooth: int) -> dict[str, float]:
@@ -129,7 +129,7 @@ def eval_table(out: Path, exp: str, seeds: list[int]) -> pd.DataFrame:
         for s in seeds:
             path = out / "eval" / exp / f"{run_name(p, e, s)}.csv"
             if path.is_file():
-                ev = pd.read_csv(path)
+                ev = pd.read_csv(path, float_precision="round_trip")
                 rate = 100.0 * float(ev["success"].mean())
                 vals[s] = (
                     rate if exp == "exp4" else 100.0 - rate,
