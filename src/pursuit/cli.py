@@ -1,8 +1,10 @@
 """The ``pursuit`` command: thin — parse, validate, call the API, map errors to exit codes.
 
-Exit codes: 0 ok · 1 internal error (a bug) · 2 bad input · 3 unusable checkpoint ·
-4 numerical fault in training · 75 interrupted after saving (resume with ``--resume``).
-Set ``PURSUIT_DEBUG=1`` to see full tracebacks.
+Exit codes: 0 ok · 1 internal error (a bug) · 2 bad input (configuration, command line, a
+run folder another process is writing, --resume without a run) · 3 unusable checkpoint ·
+4 numerical fault in training · 5 some runs of a sweep failed · 75 interrupted after saving
+(resume with --resume) · 130 a second interrupt. Set PURSUIT_DEBUG=1 to see full
+tracebacks.
 """
 
 from __future__ import annotations
@@ -16,7 +18,10 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from pursuit.errors import EXIT_INTERNAL, EXIT_USAGE, exit_code
+from pursuit.config.overrides import parse_overrides
+from pursuit.errors import EXIT_INTERNAL, EXIT_USAGE, UsageError, exit_code
+
+__all__ = ["build_parser", "main", "parse_overrides"]
 
 Handler = Callable[[argparse.Namespace], int | None]
 
@@ -27,40 +32,63 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_USAGE, f"pursuit: error: {message}\n")
 
 
-def _add_scenario(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--scenario", default="paper", help="preset name or TOML file (default: paper)")
-    p.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="scenario override, e.g. --set num_obstacles=3 --set pursuer.max_speed=1.2",
+class _Help(argparse.RawDescriptionHelpFormatter):
+    """Every option's help ends with its default, when it has a meaningful one."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        default = action.default
+        empty = default is None or default is False or default == [] or default == argparse.SUPPRESS
+        shown = not empty and "%(default)" not in text
+        if shown and action.option_strings and action.nargs != 0:
+            text += " (default: %(default)s)"
+        return text
+
+
+def _sub(sub: Any, name: str, line: str, details: str = "") -> argparse.ArgumentParser:
+    """A subcommand with its one-line description (shown in ``pursuit --help`` too)."""
+    return sub.add_parser(  # type: ignore[no-any-return]
+        name,
+        help=line,
+        description=line[0].upper() + line[1:] + "." + (f"\n\n{details}" if details else ""),
+        formatter_class=_Help,
     )
 
 
-def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
-    """``["a.b=1", "c=true"]`` → ``{"a": {"b": 1}, "c": True}``; values parsed as TOML."""
-    import tomllib
-
-    from pursuit.config import ConfigError
-
-    out: dict[str, Any] = {}
-    for item in items:
-        key, sep, raw = item.partition("=")
-        if not sep or not key.strip():
-            raise ConfigError("--set", f"{item!r} is not KEY=VALUE")
-        try:
-            value = tomllib.loads(f"v = {raw}")["v"]
-        except tomllib.TOMLDecodeError:
-            value = raw  # a bare word: a string
-        node = out
-        parts = key.strip().split(".")
-        for part in parts[:-1]:
-            node = node.setdefault(part, {})
-        node[parts[-1]] = value
-    return out
+SET_HELP = (
+    "scenario override, repeatable: --set num_obstacles=3 --set pursuer.max_speed=1.2; "
+    "scenario keys may also be written scenario.KEY, and --set scenario=exp3 picks a preset"
+)
 
 
+def _add_scenario(p: argparse.ArgumentParser, default: str | None) -> None:
+    what = " (default: the first trained player's training scenario, else paper)"
+    p.add_argument(
+        "--scenario",
+        default=default,
+        help="scenario preset (paper, exp3, chase1v1) or TOML file"
+        + (what if default is None else ""),
+    )
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help=SET_HELP)
+
+
+def _add_players(
+    p: argparse.ArgumentParser, aliases: bool, default: tuple[Any, Any], required: bool = False
+) -> None:
+    for team, dflt in zip(("pursuers", "evaders"), default):
+        names = [f"--{team}-from", f"--{team}"] if aliases else [f"--{team}-from"]
+        p.add_argument(
+            *names,
+            dest=f"{team}_from",
+            default=dflt,
+            required=required,
+            metavar="PLAYER",
+            help=f"the {team}: a run folder (its {team[:-1]} policy) or a scripted policy "
+            "(greedy, flee, still, random)",
+        )
+
+
+# --------------------------------------------------------------------------- handlers
 def _cmd_demo(args: argparse.Namespace) -> int:
     from pursuit.experiments.demo import run_demo
 
@@ -68,43 +96,74 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_rollout(args: argparse.Namespace) -> int:
-    from pursuit.policies.render import render_scripted
-
-    render_scripted(
-        scenario=args.scenario,
-        overrides=parse_overrides(args.set),
-        pursuers=args.pursuers,
-        evaders=args.evaders,
-        seed=args.seed,
-        out=Path(args.out),
-        animate=not args.no_animation,
-    )
-    return 0
+def _plural(n: int, what: str) -> str:
+    return f"{n:,} {what}" + ("" if n == 1 else "s")
 
 
-def _run_overrides(args: argparse.Namespace) -> dict[str, Any]:
-    """CLI flags → a nested override dict for :func:`pursuit.config.run.load_run`."""
-    ov = parse_overrides(args.set)
+def _train_overrides(args: argparse.Namespace) -> dict[str, Any]:
+    """--set (either spelling) and the flags as one nested override dict; flags win."""
+    from pursuit.config.overrides import normalize_overrides
+
+    ov = normalize_overrides(parse_overrides(args.set), run=True)
     for flag in ("pursuers", "evaders"):
         if getattr(args, flag) is not None:
             ov[flag] = getattr(args, flag)
-    train = ov.setdefault("train", {})
+    train = dict(ov.get("train") or {})
     for flag in ("episodes", "seed", "num_envs", "device"):
         if getattr(args, flag) is not None:
             train[flag] = getattr(args, flag)
+    if train:
+        ov["train"] = train
     if args.scenario is not None:
-        scen = ov.setdefault("scenario", {})
-        if isinstance(scen, dict):
-            scen.setdefault("preset", args.scenario)
+        scen = dict(ov.get("scenario") or {})
+        given = scen.get("preset")
+        if given is not None and str(given) != args.scenario:
+            raise UsageError(
+                f"--scenario {args.scenario} and --set scenario={given} name two scenarios; "
+                "give one"
+            )
+        ov["scenario"] = {**scen, "preset": args.scenario}
+    _check_players(ov)
     return ov
 
 
-def _cmd_train(args: argparse.Namespace) -> int:
+def _check_players(ov: dict[str, Any]) -> None:
+    from pursuit.config.run import ALGOS, SCRIPTED
+    from pursuit.policies.scripted import unknown_name
+
+    for team in ("pursuers", "evaders"):
+        name = ov.get(team)
+        if isinstance(name, str) and name not in (*ALGOS, *SCRIPTED):
+            raise UsageError(unknown_name(f"--{team}", name, (*ALGOS, *SCRIPTED)))
+
+
+def _train_config(args: argparse.Namespace) -> Any:
+    """The run config: a new run's from --preset < --config < --set < flags; a resumed
+    run's from its own config.toml, with --config, --set and the flags as changes."""
     from pursuit.config.run import load_run
+    from pursuit.config.schema import _deep_merge, read_toml
+    from pursuit.training.runs import RunPaths, check_resumable
+
+    ov = _train_overrides(args)
+    if args.resume == "no":
+        return load_run(args.preset or "paper", args.config, ov)
+    run_dir = Path(args.run_dir)
+    if args.preset is not None:
+        raise UsageError(
+            f"--preset with --resume: a resumed run keeps its own {RunPaths(run_dir).config}; "
+            "drop --preset (change single fields with --set or the flags)"
+        )
+    check_resumable(run_dir, True)
+    if args.config is not None:
+        ov = _deep_merge(read_toml(args.config), ov)
+    return load_run(None, RunPaths(run_dir).config, ov)
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    from pursuit.training.runs import resume_command
     from pursuit.training.train import train
 
-    run = load_run(args.preset, args.config, _run_overrides(args))
+    run = _train_config(args)
     resume: bool | str = {"no": False, "yes": True}.get(args.resume, "auto")
     res = train(
         run,
@@ -113,12 +172,29 @@ def _cmd_train(args: argparse.Namespace) -> int:
         overwrite=args.overwrite,
         progress=not args.no_progress,
     )
-    print(
-        f"trained {res.episodes} episodes ({res.updates} update rounds, {res.env_steps:,} env "
-        f"steps) in {res.seconds:.1f} s"
-    )
+    counts = f"{_plural(res.updates, 'update round')}, {_plural(res.env_steps, 'env step')}"
+    if res.already_finished:
+        print(
+            f"{res.run_dir}: already finished ({_plural(res.episodes, 'episode')}, {counts}); "
+            f"nothing to train. To train further: {resume_command(res.run_dir)} --episodes N"
+        )
+    else:
+        new = res.episodes - res.episodes_before
+        since = f" (episodes {res.episodes_before} → {res.episodes})" if res.episodes_before else ""
+        print(f"trained {_plural(new, 'episode')}{since} in {res.seconds:.1f} s; now {counts}")
     print(f"run folder: {res.run_dir}  (metrics.csv, checkpoints/, tb/, config.toml)")
     return 0
+
+
+EVAL_KEYS = (
+    "success_rate",
+    "first_capture_step",
+    "capture_events",
+    "return_pursuers",
+    "return_evaders",
+    "collision_rate_pursuers",
+    "collision_rate_evaders",
+)
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
@@ -140,15 +216,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         f"{s['episodes']} episodes, pursuers {s['pursuers']} vs evaders {s['evaders']}, "
         f"seed {s['seed']}"
     )
-    for key in (
-        "success_rate",
-        "first_capture_step",
-        "capture_events",
-        "return_pursuers",
-        "return_evaders",
-        "collision_rate_pursuers",
-        "collision_rate_evaders",
-    ):
+    for key in EVAL_KEYS:
         v = s[key]
         print(f"  {key:24s} {v['mean']:9.3f}  [{v['lo']:.3f}, {v['hi']:.3f}]  (n={v['n']})")
     if args.json:
@@ -158,17 +226,53 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_render(args: argparse.Namespace) -> int:
-    from pursuit.policies.render import render_players
+def _cmd_rollout(args: argparse.Namespace) -> int:
+    from pursuit.policies.render import record_players
 
-    render_players(
+    record_players(
         args.pursuers_from,
         args.evaders_from,
         scenario=args.scenario,
         overrides=parse_overrides(args.set),
         seed=args.seed,
+        episodes=args.episodes,
+        out=Path(args.out),
+        progress=not args.no_progress,
+    )
+    return 0
+
+
+def _cmd_render(args: argparse.Namespace) -> int:
+    from pursuit.policies.render import render_players, render_trajectory
+
+    if args.trajectory is not None:
+        given = [
+            flag
+            for flag, v in (
+                ("--pursuers-from", args.pursuers_from),
+                ("--evaders-from", args.evaders_from),
+                ("--scenario", args.scenario),
+                ("--set", args.set or None),
+                ("--seed", args.seed),
+                ("--episode", args.episode),
+            )
+            if v is not None
+        ]
+        if given:
+            raise UsageError(
+                f"--trajectory draws a recorded episode as it was; drop {', '.join(given)}"
+            )
+        render_trajectory(args.trajectory, Path(args.out), animate=not args.no_animation)
+        return 0
+    render_players(
+        args.pursuers_from or "greedy",
+        args.evaders_from or "flee",
+        scenario=args.scenario,
+        overrides=parse_overrides(args.set),
+        seed=args.seed or 0,
         out=Path(args.out),
         animate=not args.no_animation,
+        episode=args.episode or 0,
     )
     return 0
 
@@ -186,6 +290,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         address=args.address,
         workers=args.workers,
         device=args.device,
+        progress=not args.no_progress,
     )
     if res["failed"]:
         print(
@@ -205,112 +310,204 @@ def _cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    from pursuit import __version__
+def _cmd_config_show(args: argparse.Namespace) -> int:
+    from pursuit.config.run import load_run
+    from pursuit.training.runs import config_toml
 
-    parser = _Parser(
-        prog="pursuit",
-        description=__doc__.splitlines()[0],
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    parser.add_argument("--version", action="version", version=f"pursuit {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    run = load_run(args.preset, args.config, _train_overrides(args))
+    print(config_toml(run, "pursuit config show; train it with --config FILE"), end="")
+    return 0
 
-    p = sub.add_parser(
-        "demo", help="the main job on an embedded default; prints where outputs went"
-    )
-    p.add_argument("--out", default="demo-output", help="output folder (default: demo-output)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the scripted baselines")
-    p.add_argument("--seeds", type=int, default=2, help="training seeds of the reproduction")
-    p.add_argument("--baselines-only", action="store_true", help="skip the smoke reproduction")
-    p.set_defaults(handler=_cmd_demo)
 
-    p = sub.add_parser(
-        "rollout", help="play one episode with scripted policies; figure + animation"
-    )
-    _add_scenario(p)
-    p.add_argument("--pursuers", default="greedy", help="greedy | flee | still | random")
-    p.add_argument("--evaders", default="flee", help="greedy | flee | still | random")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", default="rollout-output")
-    p.add_argument("--no-animation", action="store_true", help="skip the GIF")
-    p.set_defaults(handler=_cmd_rollout)
-
-    p = sub.add_parser(
+# --------------------------------------------------------------------------- parser
+def _train_parser(sub: Any) -> None:
+    p = _sub(
+        sub,
         "train",
-        help="train one algorithm per team; writes a run folder",
-        description="Train pursuers and evaders (an algorithm or a scripted "
-        "policy per team). Precedence: --preset < --config < --set < flags.",
+        "train one algorithm (or a scripted policy) per team into a run folder",
+        "Precedence for a new run: --preset < --config < --set < flags. With --resume the run\n"
+        "continues from its own config.toml; --config, --set and flags given with it are\n"
+        "changes, allowed only where they do not change what is computed (train.episodes,\n"
+        "device, threads, log_every, checkpoint_every, keep_checkpoints).",
     )
-    p.add_argument("--pursuers", help="imddpg | maddpg | a2maddpg | greedy | flee | still | random")
-    p.add_argument("--evaders", help="imddpg | maddpg | a2maddpg | greedy | flee | still | random")
-    p.add_argument("--preset", default="paper", help="smoke | quick | paper (default: paper)")
-    p.add_argument("--config", help="a run TOML file (tables: scenario, learner, train)")
-    p.add_argument("--scenario", help="scenario preset or TOML file (default: the preset's)")
+    players = "imddpg, maddpg, a2maddpg, greedy, flee, still, random"
+    p.add_argument(
+        "--pursuers", help=f"the pursuers' algorithm or policy: {players} (default: the preset's)"
+    )
+    p.add_argument(
+        "--evaders", help=f"the evaders' algorithm or policy: {players} (default: the preset's)"
+    )
+    p.add_argument(
+        "--preset", help="run preset: smoke, quick or paper (default: paper; not with --resume)"
+    )
+    p.add_argument(
+        "--config",
+        metavar="FILE",
+        help="a run TOML file (tables scenario, learner, train), e.g. from pursuit config show",
+    )
+    p.add_argument("--scenario", help="scenario preset or TOML file (default: the preset's, paper)")
     p.add_argument(
         "--set",
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="override, e.g. --set learner.gamma=0.9 --set scenario.num_obstacles=3",
+        help="override, repeatable: --set learner.gamma=0.9 --set train.batch_size=256 "
+        "--set num_obstacles=3 (scenario keys bare or as scenario.KEY)",
     )
-    p.add_argument("--episodes", type=int)
-    p.add_argument("--seed", type=int)
-    p.add_argument("--num-envs", type=int, dest="num_envs")
-    p.add_argument("--device", help="cpu | cuda | cuda:N")
-    p.add_argument("--run-dir", required=True, help="the run folder to create (or resume)")
+    p.add_argument(
+        "--episodes", type=int, help="episodes to train (default: the preset's; paper 50000)"
+    )
+    p.add_argument(
+        "--seed", type=int, help="run seed; every generator derives from it (default: 0)"
+    )
+    p.add_argument(
+        "--num-envs",
+        type=int,
+        dest="num_envs",
+        help="parallel envs: speed, not the schedule (default: the preset's; paper 50)",
+    )
+    p.add_argument("--device", help="torch device: cpu, cuda or cuda:N (default: cpu)")
+    p.add_argument(
+        "--run-dir", required=True, help="the run folder to create, or to continue with --resume"
+    )
     p.add_argument(
         "--resume",
         nargs="?",
         const="yes",
         default="no",
         choices=["no", "yes", "auto"],
-        help="continue the run in --run-dir; 'auto' falls back to the newest valid "
-        "checkpoint if the newest is damaged",
+        help="continue the run in --run-dir from its config.toml and newest checkpoint; "
+        "'auto' falls back to the newest valid checkpoint if the newest is damaged",
     )
     p.add_argument("--overwrite", action="store_true", help="delete the run in --run-dir first")
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(handler=_cmd_train)
 
-    p = sub.add_parser(
+
+def _play_parsers(sub: Any) -> None:
+    p = _sub(
+        sub,
+        "evaluate",
+        "evaluate a pursuer player against an evader player on paired random episodes",
+        "Prints success rate, first-capture step, capture events, returns and collision\n"
+        "rates with 95 % intervals (Wilson for rates); episode k starts the same for every\n"
+        "pair evaluated with the same seed.",
+    )
+    _add_players(p, aliases=False, default=(None, None), required=True)
+    _add_scenario(p, None)
+    p.add_argument("--episodes", type=int, default=1000, help="evaluation episodes")
+    p.add_argument("--seed", type=int, default=0, help="evaluation seed: which starts are played")
+    p.add_argument("--json", metavar="FILE", help="also write the summary as JSON here")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(handler=_cmd_evaluate)
+
+    p = _sub(
+        sub,
+        "rollout",
+        "record episodes of two players (trajectory-K.npz + metrics.json), no drawing",
+        "Episode K starts where evaluate's episode K does with the same seed. Draw one\n"
+        "afterwards with: pursuit render --trajectory OUT/trajectory-K.npz",
+    )
+    _add_players(p, aliases=True, default=("greedy", "flee"))
+    _add_scenario(p, None)
+    p.add_argument("--episodes", type=int, default=1, help="episodes to record")
+    p.add_argument("--seed", type=int, default=0, help="seed of the starts (as evaluate's)")
+    p.add_argument("--out", default="rollout-output", help="output folder")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(handler=_cmd_rollout)
+
+    p = _sub(
+        sub,
+        "render",
+        "draw one episode as a PNG (+ GIF): played now by two players, or a recorded one",
+        "Players default to greedy pursuers vs a fleeing evader. --trajectory draws a file\n"
+        "written by pursuit rollout instead of playing.",
+    )
+    _add_players(p, aliases=False, default=(None, None))
+    _add_scenario(p, None)
+    p.add_argument(
+        "--trajectory",
+        metavar="FILE",
+        help="draw this recorded trajectory-K.npz instead of playing",
+    )
+    p.add_argument("--seed", type=int, help="seed of the start, as evaluate's (default: 0)")
+    p.add_argument("--episode", type=int, help="which episode of that seed (default: 0)")
+    p.add_argument("--out", default="render-output", help="output folder")
+    p.add_argument("--no-animation", action="store_true", help="PNG only, no GIF")
+    p.set_defaults(handler=_cmd_render)
+
+
+def _experiment_parsers(sub: Any) -> None:
+    p = _sub(
+        sub,
         "reproduce",
-        help="rerun the paper's experiments; tables, figures, report.md",
-        description="Train the experiment grid, evaluate it and write the report. "
+        "rerun the paper's experiments: train, evaluate, write tables, figures, report.md",
         "Rerunning continues where it stopped; finished runs are reused.",
     )
     p.add_argument("experiments", nargs="+", metavar="EXP", help="exp1 … exp5, or all")
-    p.add_argument("--scale", default="smoke", help="smoke | quick | paper (default: smoke)")
-    p.add_argument("--seeds", type=int, default=1, help="training seeds per algorithm (default 1)")
-    p.add_argument("--out", default="reproduction", help="output folder (default: reproduction)")
-    p.add_argument("--backend", default="local", choices=["local", "ray"])
+    p.add_argument("--scale", default="smoke", help="smoke, quick or paper")
+    p.add_argument("--seeds", type=int, default=1, help="training seeds per algorithm")
+    p.add_argument("--out", default="reproduction", help="output folder")
+    p.add_argument("--backend", default="local", choices=["local", "ray"], help="where runs train")
     p.add_argument("--address", help="Ray cluster address (default: start a local Ray)")
-    p.add_argument("--workers", type=int, help="parallel runs (local backend; default: cores)")
+    p.add_argument(
+        "--workers", type=int, help="parallel runs, local backend (default: the number of cores)"
+    )
     p.add_argument("--device", default="cpu", help="torch device for training")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(handler=_cmd_reproduce)
 
-    p = sub.add_parser("report", help="rebuild a reproduction's tables and figures (never trains)")
+    p = _sub(sub, "report", "rebuild a reproduction's tables, figures and report.md (never trains)")
     p.add_argument("dir", help="the folder given to reproduce --out")
     p.set_defaults(handler=_cmd_report)
 
-    for name, helptext in (
-        ("evaluate", "evaluate players on paired random episodes (95 % CIs)"),
-        ("render", "draw one episode of two players: PNG + GIF"),
-    ):
-        p = sub.add_parser(name, help=helptext)
-        p.add_argument("--pursuers-from", required=True, help="run folder or scripted policy name")
-        p.add_argument("--evaders-from", required=True, help="run folder or scripted policy name")
-        p.add_argument("--scenario", help="scenario preset or TOML (default: the training one)")
-        p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
-        p.add_argument("--seed", type=int, default=0)
-        if name == "evaluate":
-            p.add_argument("--episodes", type=int, default=1000)
-            p.add_argument("--json", help="write the summary as JSON here")
-            p.add_argument("--no-progress", action="store_true")
-            p.set_defaults(handler=_cmd_evaluate)
-        else:
-            p.add_argument("--out", default="render-output")
-            p.add_argument("--no-animation", action="store_true")
-            p.set_defaults(handler=_cmd_render)
+    p = _sub(
+        sub,
+        "demo",
+        "the whole pipeline at smoke scale in a few minutes; prints where its outputs went",
+    )
+    p.add_argument("--out", default="demo-output", help="output folder")
+    p.add_argument("--seed", type=int, default=0, help="seed of the scripted baselines")
+    p.add_argument("--seeds", type=int, default=2, help="training seeds of the reproduction")
+    p.add_argument("--baselines-only", action="store_true", help="skip the smoke reproduction")
+    p.set_defaults(handler=_cmd_demo)
+
+
+def _config_parser(sub: Any) -> None:
+    p = _sub(sub, "config", "show the resolved configuration a run would use")
+    inner = p.add_subparsers(dest="config_command", required=True, parser_class=_Parser)
+    q = _sub(
+        inner,
+        "show",
+        "print a run's resolved configuration as TOML (loadable with train --config)",
+    )
+    q.add_argument("--preset", default="paper", help="run preset: smoke, quick or paper")
+    q.add_argument("--config", metavar="FILE", help="a run TOML file on top of the preset")
+    q.add_argument("--scenario", help="scenario preset or TOML file (default: the preset's)")
+    q.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", help="override, as for train"
+    )
+    none = dict.fromkeys(("pursuers", "evaders", "episodes", "seed", "num_envs", "device"))
+    q.set_defaults(handler=_cmd_config_show, **none)  # the train flags _train_overrides reads
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from pursuit import __version__
+
+    parser = _Parser(
+        prog="pursuit",
+        description="Multi-agent pursuit–evasion (Wan et al., 2021): train, evaluate, record, "
+        "draw and reproduce the paper.\n\n" + "\n".join(__doc__.splitlines()[2:]),
+        formatter_class=_Help,
+    )
+    parser.add_argument("--version", action="version", version=f"pursuit {__version__}")
+    sub = parser.add_subparsers(
+        dest="command", required=True, parser_class=_Parser, metavar="COMMAND"
+    )
+    _train_parser(sub)
+    _play_parsers(sub)
+    _experiment_parsers(sub)
+    _config_parser(sub)
     return parser
 
 

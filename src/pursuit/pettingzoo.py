@@ -28,7 +28,7 @@ from pursuit.config import ScenarioConfig, load_scenario
 from pursuit.env.metrics import episode_metrics, episode_record
 from pursuit.env.state import EnvState
 from pursuit.env.terminal import terminal_state
-from pursuit.env.vector import ActionError, VecEnv
+from pursuit.env.vector import ActionError, VecEnv, shared_observation_space
 from pursuit.errors import UsageError
 
 __all__ = ["PursuitParallelEnv", "parallel_env"]
@@ -37,14 +37,16 @@ RENDER_MODES = ("rgb_array",)
 
 
 class PursuitParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
-    """Pursuers ``pursuer_0 …`` and evaders ``evader_0 …`` of one game (SPEC §1–§3).
+    """Pursuers ``pursuer_0 …`` and evaders ``evader_0 …`` of one game (docs/spec.md §1–§3).
 
-    Observations: float32 (D,) in the paper's units (Eq 19/20); actions: (2,) force
+    Observations: float32 (D,) in the paper's units (Eq 19/20, layout in
+    ``help(pursuit.VecEnv)``); every agent has the same observation space, the union of
+    the two teams' bounds (SuperSuit's vector envs need one space); actions: (2,) force
     commands in [-1, 1]. Per-step ``infos[agent]``: ``t`` (steps so far), ``collided``
     (inside an obstacle), ``unsafe`` (a teammate closer than dis_safe); pursuers also
     ``in_attack_range``, evaders ``captured_by`` (pursuers within attack range, c_j).
     At the episode's end every agent's info also holds ``episode``: the metrics of
-    SPEC §5 (:data:`pursuit.env.metrics.EPISODE_COLUMNS`; ``first_capture_step`` is None
+    docs/spec.md §5 (:data:`pursuit.env.metrics.EPISODE_COLUMNS`; ``first_capture_step`` is None
     without a capture).
     """
 
@@ -75,12 +77,12 @@ class PursuitParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
             a: (i if i < config.num_pursuers else i - config.num_pursuers)
             for i, a in enumerate(self.possible_agents)
         }
-        # One space object per agent (copies of the VecEnv's), so seeding one agent's
-        # action space leaves the others' sample streams alone.
-        self.observation_spaces = {
-            a: copy.deepcopy(self._vec.observation_spaces[self._team[a]])
-            for a in self.possible_agents
-        }
+        # Every agent shares one observation Box, the union of the two teams' bounds (their
+        # widths are equal): tools that stack agents (SuperSuit) need one space for all.
+        # One space object per agent (copies), so seeding one agent's space leaves the
+        # others' sample streams alone.
+        shared = shared_observation_space(config)
+        self.observation_spaces = {a: copy.deepcopy(shared) for a in self.possible_agents}
         self.action_spaces = {
             a: copy.deepcopy(self._vec.action_space) for a in self.possible_agents
         }

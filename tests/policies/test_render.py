@@ -14,7 +14,8 @@ from PIL import Image, ImageSequence
 from pursuit import ScenarioConfig, VecEnv, load_scenario
 from pursuit.errors import UsageError
 from pursuit.policies.draw import animate, plot_trajectories, render_frame, save_figure
-from pursuit.policies.render import render_scripted
+from pursuit.policies.evaluate import evaluate
+from pursuit.policies.render import record_players, render_players, render_trajectory
 from pursuit.policies.rollout import Trajectory, rollout
 from pursuit.policies.scripted import make_scripted
 
@@ -149,12 +150,43 @@ def test_render_frame() -> None:
     assert frame.min() < 100 < frame.max()  # something is drawn on the white
 
 
-def test_render_scripted(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    paths = render_scripted("exp3", {"max_steps": 6}, "greedy", "random", 3, tmp_path, True)
-    assert set(paths) == {"figure", "trajectory", "metrics", "animation"}
-    assert all(p.is_file() and p.parent == tmp_path for p in paths.values())
+def test_record_players_writes_episodes_without_drawing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    paths = record_players("greedy", "random", "exp3", {"max_steps": 6}, 3, 2, tmp_path, False)
+    assert [p.name for p in paths["trajectories"]] == ["trajectory-0.npz", "trajectory-1.npz"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "metrics.json",
+        "trajectory-0.npz",
+        "trajectory-1.npz",
+    ]  # nothing drawn
     record = json.loads(paths["metrics"].read_text())
     assert record["scenario"] == "exp3" and record["pursuers"] == "greedy"
-    assert record["metrics"] == Trajectory.load(paths["trajectory"]).metrics
+    assert [e["metrics"] for e in record["episodes"]] == [
+        Trajectory.load(p).metrics for p in paths["trajectories"]
+    ]
     out = capsys.readouterr().out
     assert "exp3 seed 3: greedy pursuers vs random evaders" in out and str(tmp_path) in out
+
+
+def test_recorded_episode_k_is_evaluates_episode_k(tmp_path: Path) -> None:
+    """rollout's trajectory-K starts where evaluate's episode K does (same seed): paired."""
+    paths = record_players("greedy", "flee", "paper", {}, 5, 3, tmp_path, False)
+    rows = evaluate("greedy", "flee", "paper", episodes=3, seed=5).rows
+    for k, path in enumerate(paths["trajectories"]):
+        m = Trajectory.load(path).metrics
+        assert m["return_pursuers"] == pytest.approx(float(rows["return_pursuers"][k]))
+        assert m["capture_events"] == int(rows["capture_events"][k])
+    starts = [Trajectory.load(p).positions[0] for p in paths["trajectories"]]
+    assert not np.allclose(starts[0], starts[1])
+
+
+def test_render_players_and_a_recorded_trajectory(tmp_path: Path) -> None:
+    drawn = render_players("greedy", "still", "exp3", {"max_steps": 4}, 1, tmp_path / "a")
+    assert set(drawn) == {"figure", "animation"}
+    assert sorted(p.name for p in (tmp_path / "a").iterdir()) == ["episode.gif", "trajectory.png"]
+    rec = record_players("greedy", "still", "exp3", {"max_steps": 4}, 1, 1, tmp_path / "r", False)
+    again = render_trajectory(rec["trajectories"][0], tmp_path / "b", animate=False)
+    assert set(again) == {"figure"} and again["figure"].name == "trajectory-0.png"
+    with pytest.raises(UsageError, match="no such file"):
+        render_trajectory(tmp_path / "none.npz", tmp_path / "c")

@@ -59,11 +59,12 @@ def train_argv(
     sets: Sequence[str] = (),
     **train: Any,
 ) -> list[str]:
-    """``pursuit train`` arguments for the SMALL run (without the program name)."""
+    """``pursuit train`` arguments for the SMALL run (without the program name). A resume
+    repeats the flags (changes that change nothing) but not ``--preset``, which a resumed
+    run refuses: its config comes from its own config.toml."""
     argv = [
         "train",
-        "--preset",
-        "smoke",
+        *(["--preset", "smoke"] if resume is None else []),
         "--pursuers",
         pursuers,
         "--evaders",

@@ -63,7 +63,7 @@ def test_resume_mid_episode_equals_straight_run(tmp_path: Path) -> None:
         t.update(t.updates_due(before))
     assert t.env.state.t[0] not in (0, 50) and t.c.updates > 0
     t.save()
-    t.metrics.close()
+    t.close()  # the metrics file and the run folder's lock
     resumed = train(_run(), tmp_path / "m", resume=True, progress=False)
     assert _final_hash(straight) == _final_hash(resumed)
     assert (tmp_path / "s/metrics.csv").read_bytes() == (tmp_path / "m/metrics.csv").read_bytes()

@@ -26,13 +26,43 @@ def _cache_dir() -> str:
     return str(Path(root) / h.hexdigest()[:16])
 
 
+CACHE_DIR = _cache_dir()
+COMPILE_NOTE = (
+    "pursuit: compiling the environment kernels once (about a minute); later runs start at once"
+)
+_announced = False
+
+
+def announce_compile() -> None:
+    """Say on stderr, once per process, that the kernels are about to compile, when
+    numba's cache holds none of them yet (the first run after an install or an upgrade)."""
+    global _announced
+    if _announced:
+        return
+    _announced = True
+    if not any(Path(CACHE_DIR).glob("*/core._step_loop-*.nbi")):
+        import sys
+
+        print(COMPILE_NOTE, file=sys.stderr, flush=True)
+
+
 _previous = numba.config.CACHE_DIR  # type: ignore[attr-defined]
-numba.config.CACHE_DIR = _cache_dir()  # type: ignore[attr-defined]  # read when each @njit(cache=True) is decorated
+numba.config.CACHE_DIR = CACHE_DIR  # type: ignore[attr-defined]  # read when each @njit(cache=True) is decorated
 try:
-    from pursuit.env.core import SpawnError, StepOut, reset, step
+    from pursuit.env.core import SpawnError, StepOut, TeamObs, reset, step
     from pursuit.env.params import EnvParams, make_params
     from pursuit.env.state import EnvState
 finally:
     numba.config.CACHE_DIR = _previous  # type: ignore[attr-defined]
 
-__all__ = ["EnvParams", "EnvState", "SpawnError", "StepOut", "make_params", "reset", "step"]
+__all__ = [
+    "EnvParams",
+    "EnvState",
+    "SpawnError",
+    "StepOut",
+    "TeamObs",
+    "announce_compile",
+    "make_params",
+    "reset",
+    "step",
+]

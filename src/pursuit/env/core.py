@@ -10,9 +10,11 @@ true pre-reset next observation, ``out.obs`` the one to act on next.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from concurrent.futures import ThreadPoolExecutor
-from typing import Any, NamedTuple
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -30,23 +32,103 @@ from pursuit.errors import SpawnError
 PARALLEL_MIN_ENVS = 256  # below this, thread start-up costs more than it saves
 
 
-class StepOut(NamedTuple):
-    """What one batched step returns. E envs, N agents (P pursuers, V evaders)."""
+_GYM_STEP = (
+    "env.step() returns one StepOut, not Gymnasium's (obs, reward, terminated, truncated, "
+    "info) tuple: write `out = env.step(actions)` and read its fields (out.obs, out.reward, "
+    "out.terminated, out.truncated, out.next_obs, ...; see help(pursuit.StepOut))"
+)
 
-    obs: dict[str, np.ndarray]  # observation to act on next (reset envs: first obs)
-    next_obs: dict[str, np.ndarray]  # true next observation, before any reset
-    reward: np.ndarray  # (E, N) float32
-    terminated: np.ndarray  # (E,) bool
-    truncated: np.ndarray  # (E,) bool
-    in_range: np.ndarray  # (E, P) bool, pursuer within attack range of an evader
-    caught_by: np.ndarray  # (E, V) int64, pursuers within attack range of each evader
-    collided: np.ndarray  # (E, N) bool, inside an obstacle
-    unsafe: np.ndarray  # (E, N) bool, a teammate closer than dis_safe
-    episode: dict[str, np.ndarray]  # end-of-episode accumulators, valid where done
+
+_GYM_RESET = (
+    "a VecEnv observation is one mapping {'pursuer': (E, P, D), 'evader': (E, V, D)}, not "
+    "Gymnasium's (obs, info) pair, and it is not iterated directly: write `obs = env.reset()` "
+    "and use obs['pursuer'], obs.items() or obs.keys()"
+)
+
+
+class TeamObs(dict):  # type: ignore[type-arg]
+    """Observations of every team: ``{"pursuer": (E, P, D), "evader": (E, V, D)}`` float32.
+
+    A dict that refuses plain iteration (``obs, info = env.reset()`` would silently unpack
+    its two keys): use ``obs["pursuer"]``, ``obs.items()``, ``obs.keys()``. ``dict(obs)``
+    gives a plain dict. Each row is one agent's observation (Eq 19/20, km and km/s): own
+    ``[vx, vy, x, y]``, the teammates' positions relative to it (index order), the
+    opponents' relative positions, then the range readings of the sensor rays (km, L = no
+    obstacle within range) — 4 + 2 (3 − 1) + 2 · 1 + 5 = 15 numbers in the 3-vs-1 game.
+    """
+
+    __slots__ = ()
+
+    def __iter__(self) -> Any:
+        raise TypeError(_GYM_RESET)
+
+    def __repr__(self) -> str:
+        return "TeamObs(" + ", ".join(f"{k}={describe(v)}" for k, v in self.items()) + ")"
+
+
+@dataclass(frozen=True, eq=False)
+class StepOut:
+    """What one batched step returns: E envs, N agents (P pursuers first, then V evaders).
+
+    Fields (read them by name; a StepOut is not a tuple and refuses to be unpacked):
+
+    - ``obs``: the observations to act on next, ``{"pursuer": (E, P, D), "evader": (E, V, D)}``
+      float32; an env whose episode just ended shows its next episode's first observation.
+    - ``next_obs``: the true next observations, before any reset (the bootstrap target's
+      input at a time limit); equal to ``obs`` where no episode ended.
+    - ``reward``: (E, N) float32, each agent's reward of this step (docs/spec.md §3).
+    - ``terminated``: (E,) bool, the episode ended by a terminal event (capture or collision,
+      when the scenario's ``terminate_on_*`` options are on).
+    - ``truncated``: (E,) bool, the episode reached ``max_steps`` (T = 50) without one.
+    - ``in_range``: (E, P) bool, pursuer within attack range of an evader after this step.
+    - ``caught_by``: (E, V) int64, how many pursuers are within attack range of each evader.
+    - ``collided``: (E, N) bool, the agent is inside an obstacle.
+    - ``unsafe``: (E, N) bool, a teammate is closer than ``dis_safe``.
+    - ``episode``: end-of-episode accumulators, valid where ``done``: ``return`` (E, N)
+      undiscounted returns, ``capture_events`` (E,), ``first_capture_step`` (E,) 1-based
+      (0 = none), ``collision_steps`` (E, N), ``length`` (E,) steps; per-episode metrics
+      from them: :func:`pursuit.env.metrics.episode_metrics`.
+    - ``done`` (property): ``terminated | truncated``.
+    """
+
+    obs: dict[str, np.ndarray]
+    next_obs: dict[str, np.ndarray]
+    reward: np.ndarray
+    terminated: np.ndarray
+    truncated: np.ndarray
+    in_range: np.ndarray
+    caught_by: np.ndarray
+    collided: np.ndarray
+    unsafe: np.ndarray
+    episode: dict[str, np.ndarray]
 
     @property
     def done(self) -> np.ndarray:
+        """(E,) bool: the episode ended in this step (terminated or truncated)."""
         return self.terminated | self.truncated
+
+    def _replace(self, **changes: Any) -> StepOut:
+        """A copy with some fields replaced (as NamedTuple's ``_replace``)."""
+        return dataclasses.replace(self, **changes)
+
+    def __iter__(self) -> Any:
+        raise TypeError(_GYM_STEP)
+
+    def __getitem__(self, index: Any) -> Any:
+        raise TypeError(_GYM_STEP)
+
+    def __repr__(self) -> str:
+        lines = [f"  {f.name}={describe(getattr(self, f.name))}," for f in dataclasses.fields(self)]
+        return "StepOut(\n" + "\n".join(lines) + "\n)"
+
+
+def describe(value: Any) -> str:
+    """A short description of an array or a dict of arrays: ``float32(64, 3, 15)``."""
+    if isinstance(value, np.ndarray):
+        return f"{value.dtype}{value.shape}"
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{k!r}: {describe(v)}" for k, v in value.items()) + "}"
+    return repr(value)
 
 
 # --------------------------------------------------------------------------- per env
@@ -266,8 +348,8 @@ def _obs_buffers(p: EnvParams, num_envs: int) -> tuple[np.ndarray, np.ndarray]:
     return np.empty((num_envs, p.n_p, d_p), f4), np.empty((num_envs, p.n_e, d_e), f4)
 
 
-def _obs_dict(obs_p: np.ndarray, obs_e: np.ndarray) -> dict[str, np.ndarray]:
-    return {"pursuer": obs_p, "evader": obs_e}
+def _obs_dict(obs_p: np.ndarray, obs_e: np.ndarray) -> TeamObs:
+    return TeamObs(pursuer=obs_p, evader=obs_e)
 
 
 def _raise_spawn(p: EnvParams, failed: np.ndarray) -> None:
@@ -281,7 +363,7 @@ def _raise_spawn(p: EnvParams, failed: np.ndarray) -> None:
         )
 
 
-def reset(p: EnvParams, s: EnvState, mask: np.ndarray | None = None) -> tuple[EnvState, dict]:
+def reset(p: EnvParams, s: EnvState, mask: np.ndarray | None = None) -> tuple[EnvState, TeamObs]:
     """New episodes in the envs where ``mask`` (E,) is True (all if None).
 
     The RNG streams in ``s.rng`` must be seeded (see :func:`pursuit.env.rng.env_keys`).

@@ -1,4 +1,9 @@
-"""The stateful shell around the pure batched kernels: ``VecEnv`` and ``make_vec_env``."""
+"""The stateful shell around the pure batched kernels: ``VecEnv`` and ``make_vec_env``.
+
+The API is native, not Gymnasium's: ``reset`` returns one observation mapping
+(:class:`TeamObs`), ``step`` one :class:`StepOut` read by field name. PettingZoo's API is
+in :mod:`pursuit.pettingzoo`.
+"""
 
 from __future__ import annotations
 
@@ -9,7 +14,8 @@ import numpy as np
 
 from pursuit import memory
 from pursuit.config import ScenarioConfig, load_scenario
-from pursuit.env import core
+from pursuit.env import announce_compile, core
+from pursuit.env.core import StepOut, TeamObs
 from pursuit.env.params import make_params
 from pursuit.env.rng import env_keys
 from pursuit.env.state import EnvState, empty_state, state_bytes
@@ -40,9 +46,36 @@ def check_actions(actions: Any, num_envs: int, names: tuple[str, ...]) -> np.nda
 class VecEnv:
     """E independent games stepped together; finished games restart automatically.
 
-    Agents are ordered pursuers first, then evaders (``agent_names``). Observations are a
-    dict of per-team arrays ``{"pursuer": (E, P, Dp), "evader": (E, V, Dv)}`` float32 in the
-    paper's units; actions one (E, N, 2) array of force commands in [-1, 1].
+    >>> env = VecEnv(load_scenario("paper"), num_envs=64, seed=0)
+    >>> obs = env.reset()                 # TeamObs: obs["pursuer"] (64, 3, 15) float32
+    >>> out = env.step(actions)           # actions (64, 4, 2) in [-1, 1] -> StepOut
+    >>> out.reward, out.done, out.obs     # (64, 4), (64,), the observations to act on next
+
+    Agents are ordered pursuers first, then evaders (``agent_names``: ``pursuer_0 …``,
+    ``evader_0 …``). Actions are one (E, N, 2) array of force commands [F_x, F_y] in
+    [-1, 1] (scaled by the agent's a_max, docs/spec.md §1).
+
+    Observations are a :class:`TeamObs` mapping ``{"pursuer": (E, P, D), "evader": (E, V,
+    D)}`` float32 in the paper's units (km, km/s). One agent's row (Eq 19 / Eq 20,
+    docs/spec.md §2), 15 numbers in the 3-vs-1 game:
+
+    ====================  =========================================================
+    index (3 vs 1)        content
+    ====================  =========================================================
+    0–3                   own [v_x, v_y, x, y] (km/s, km)
+    4–7                   teammates' positions relative to it, (x_l − x_i, y_l − y_i),
+                          in index order (2 (n_team − 1) numbers)
+    8–9                   every opponent's relative position (2 n_opponents numbers)
+    10–14                 the 5 range readings, rays at −45°, −22.5°, 0°, 22.5°, 45° of
+                          the heading (km to the first obstacle, L = 1.5 if none)
+    ====================  =========================================================
+
+    Both teams' rows have the same width, 4 + 2 (P + V − 1) + R. ``step`` returns a
+    :class:`pursuit.StepOut` (``help(pursuit.StepOut)`` lists every field): ``obs`` to act
+    on next (auto-reset), ``next_obs`` (true, pre-reset), ``reward`` (E, N),
+    ``terminated`` / ``truncated`` (E,), capture and collision events, end-of-episode
+    accumulators. Neither result unpacks like Gymnasium's: ``obs, info = env.reset()`` and
+    ``obs, r, term, trunc, info = env.step(a)`` raise a TypeError saying what to write.
     """
 
     def __init__(self, config: ScenarioConfig, num_envs: int = 1, seed: int | None = 0) -> None:
@@ -63,18 +96,23 @@ class VecEnv:
         self.observation_spaces = {t: observation_space(config, t) for t in self.team_sizes}
         self._seed = 0 if seed is None else int(seed)
         self.state: EnvState = empty_state(self.num_envs, self.num_agents, config.n_obstacles)
-        self.obs: dict[str, np.ndarray] | None = None
+        self.obs: TeamObs | None = None
 
-    def reset(self, seed: int | None = None) -> dict[str, np.ndarray]:
-        """Start every env anew; ``seed`` (if given) reseeds the per-env streams."""
+    def reset(self, seed: int | None = None) -> TeamObs:
+        """Start every env anew; ``seed`` (if given) reseeds the per-env streams.
+
+        Returns the observations (:class:`TeamObs`, not an ``(obs, info)`` pair).
+        """
+        announce_compile()
         if seed is not None or not self.state.rng.any():
             self._seed = self._seed if seed is None else int(seed)
             self.state = self.state._replace(rng=env_keys(self._seed, self.num_envs))
         self.state, self.obs = core.reset(self.params, self.state)
         return self.obs
 
-    def step(self, actions: Any) -> core.StepOut:
-        """Apply (E, N, 2) force commands; returns :class:`pursuit.env.core.StepOut`."""
+    def step(self, actions: Any) -> StepOut:
+        """Apply (E, N, 2) force commands in [-1, 1]; returns one :class:`StepOut` (read
+        its fields by name: ``out.obs``, ``out.reward``, ``out.terminated``, …)."""
         if self.obs is None:
             raise RuntimeError("VecEnv.step() before reset(): call reset() first")
         a = check_actions(actions, self.num_envs, self.agent_names)
@@ -146,6 +184,14 @@ def observation_space(config: ScenarioConfig, team: str) -> gymnasium.spaces.Box
     )
 
 
+def shared_observation_space(config: ScenarioConfig) -> gymnasium.spaces.Box:
+    """One Box holding every agent's observation: the component-wise union of the two
+    teams' boxes (both teams' observations have the same width). Tools that stack agents
+    (SuperSuit's vector envs) need one space for all of them."""
+    a, b = (observation_space(config, t) for t in ("pursuer", "evader"))
+    return gymnasium.spaces.Box(np.minimum(a.low, b.low), np.maximum(a.high, b.high), dtype=a.dtype)
+
+
 def make_vec_env(
     scenario: str | ScenarioConfig | dict = "paper",
     num_envs: int = 1,
@@ -155,5 +201,12 @@ def make_vec_env(
     """A batch of ``num_envs`` games of a preset, TOML file, mapping or config, with overrides.
 
     >>> env = make_vec_env("paper", num_envs=64, seed=0, obstacle_speed=0.05)
+    >>> obs = env.reset()               # {"pursuer": (64, 3, 15), "evader": (64, 1, 15)}
+    >>> out = env.step(actions)         # actions (64, 4, 2) in [-1, 1]
+    >>> out.reward, out.terminated, out.truncated, out.obs
+
+    Observation layout, every field of the step result, units: see :class:`VecEnv`
+    (``help(pursuit.VecEnv)``) and :class:`pursuit.StepOut`. Presets: ``paper``, ``exp3``
+    (Table 5's fixed start), ``chase1v1``; a bad key or value raises ConfigError naming it.
     """
     return VecEnv(load_scenario(scenario, **overrides), num_envs=num_envs, seed=seed)

@@ -10,8 +10,12 @@ Outputs, under ``out``::
 
     reproduction/report.md          the report, with its tables and figures beside it
     summary.md, summary.json        the scripted baselines' evaluation table
-    rollout-paper/                  trajectory.png, episode.gif, trajectory.npz, metrics.json
-    rollout-exp3/                   trajectory.png, trajectory.npz, metrics.json
+    rollout-paper/                  trajectory-0.npz, metrics.json (pursuit rollout) and
+                                    trajectory-0.png, trajectory-0.gif (pursuit render)
+    rollout-exp3/                   trajectory-0.npz, metrics.json, trajectory-0.png
+
+One progress bar with an ETA covers every step: the training runs, the evaluations, the
+baselines.
 """
 
 from __future__ import annotations
@@ -25,7 +29,7 @@ from tqdm.auto import tqdm
 
 from pursuit.experiments.stats import fmt_ci
 from pursuit.policies.evaluate import evaluate
-from pursuit.policies.render import render_scripted
+from pursuit.policies.render import record_players, render_trajectory
 
 __all__ = ["run_demo", "summary_markdown"]
 
@@ -92,20 +96,28 @@ def run_demo(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     paths: dict[str, Path] = {}
-    if reproduction:
-        print(f"pursuit demo: reproduce all --scale smoke --seeds {seeds} (a few minutes)")
-        res = reproduce(["all"], scale="smoke", seeds=seeds, out=out / "reproduction")
-        paths["report"] = res["report"]
-    print(f"pursuit demo (seed {seed}): scripted baselines")
-    for scenario, gif in (("paper", True), ("exp3", False)):
-        sub = render_scripted(
-            scenario, {}, "greedy", EVADERS, seed, out / f"rollout-{scenario}", animate=gif
-        )
-        paths.update({f"{scenario}_{k}": p for k, p in sub.items()})
-    rows = []
-    for pursuers in tqdm(EVAL_PURSUERS, desc="evaluation", unit="policy", leave=False):
-        result = evaluate(pursuers, EVADERS, SCENARIO, episodes=episodes, seed=seed)
-        rows.append(_finite(result.summary))
+    baseline_steps = 2 + len(EVAL_PURSUERS)  # two recorded rollouts, the evaluations
+    with tqdm(total=baseline_steps, desc="demo", unit="step", dynamic_ncols=True) as bar:
+        if reproduction:
+            bar.write(f"pursuit demo: reproduce all --scale smoke --seeds {seeds} (a few minutes)")
+            res = reproduce(
+                ["all"], scale="smoke", seeds=seeds, out=out / "reproduction", progress=bar
+            )
+            paths["report"] = res["report"]
+        bar.write(f"pursuit demo (seed {seed}): scripted baselines")
+        for scenario, gif in (("paper", True), ("exp3", False)):
+            folder = out / f"rollout-{scenario}"
+            rec = record_players("greedy", EVADERS, scenario, {}, seed, 1, folder, progress=False)
+            drawn = render_trajectory(rec["trajectories"][0], folder, animate=gif)
+            paths.update({f"{scenario}_{k}": p for k, p in drawn.items()})
+            paths[f"{scenario}_trajectory"] = rec["trajectories"][0]
+            paths[f"{scenario}_metrics"] = rec["metrics"]
+            bar.update(1)
+        rows = []
+        for pursuers in EVAL_PURSUERS:
+            result = evaluate(pursuers, EVADERS, SCENARIO, episodes=episodes, seed=seed)
+            rows.append(_finite(result.summary))
+            bar.update(1)
     summary = {
         "scenario": SCENARIO,
         "evaders": EVADERS,

@@ -10,7 +10,9 @@ Layout of the output folder::
     report.md, table*.md/.csv, exp3.md/.csv, fig9–fig13 .png/.pdf   (pursuit.experiments.report)
 
 Every step skips what is already there: finished runs are reused, half-way runs resume,
-evaluations are recomputed only when their run changed.
+evaluations are recomputed only when their run changed. The folder is locked
+(``.lock``, :class:`pursuit.training.runs.FolderLock`) while a reproduction writes it; each
+training run locks its own run folder too.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ from typing import Any
 from pursuit.errors import UsageError
 from pursuit.experiments.grid import SCALE_SPECS, SCALES, exp_pairs, run_name, training_specs
 from pursuit.experiments.sweep import Backend, run_sweep
-from pursuit.training.runs import DONE
+from pursuit.training.runs import DONE, FolderLock
 
 EXPERIMENTS = ("exp1", "exp2", "exp3", "exp4", "exp5")
 EVAL_SEED = 2021  # the paired test episodes: identical starts for every policy
@@ -49,10 +51,23 @@ def _stale(target: Path, run_dir: Path) -> bool:
     )
 
 
+def evaluations(exps: list[str], seeds: list[int]) -> int:
+    """How many evaluations :func:`evaluate_runs` goes through (for the progress bar)."""
+    return sum(
+        len(exp_pairs(TRAINS_FOR[x])) * len(seeds) for x in exps if x in ("exp3", "exp4", "exp5")
+    )
+
+
 def evaluate_runs(
-    out: Path, exps: list[str], seeds: list[int], scale: str, log: Any = print
+    out: Path,
+    exps: list[str],
+    seeds: list[int],
+    scale: str,
+    log: Any = print,
+    tick: Any = None,
 ) -> None:
-    """Experiments 3–5 on the finished runs (pure evaluation: nothing trains here)."""
+    """Experiments 3–5 on the finished runs (pure evaluation: nothing trains here);
+    ``tick()`` after each run's evaluation, done or skipped."""
     import json as _json
 
     import pandas as pd
@@ -68,10 +83,12 @@ def evaluate_runs(
             for s in seeds:
                 name = run_name(p, e, s)
                 run_dir = out / "runs" / name
+                target = out / "eval" / exp / (f"{name}.npz" if exp == "exp3" else f"{name}.csv")
+                if tick is not None:
+                    tick()
                 if not (run_dir / DONE).is_file():
                     log(f"  {exp}: {name} has not finished training; skipped")
                     continue
-                target = out / "eval" / exp / (f"{name}.npz" if exp == "exp3" else f"{name}.csv")
                 if not _stale(target, run_dir):
                     continue
                 policy = load_policy(run_dir)
@@ -104,25 +121,87 @@ def reproduce(
     address: str | None = None,
     workers: int | None = None,
     device: str = "cpu",
-    log: Any = print,
+    log: Any = None,
+    progress: Any = True,
 ) -> dict[str, Any]:
     """Run the requested experiments at ``scale`` with ``seeds`` training seeds into ``out``.
 
-    Returns {"report": path, "failed": [run names]}.
+    ``progress``: one overall bar with an ETA over the training runs, then the evaluations
+    (True), none (False), or a tqdm bar to add these steps to (the demo's). ``log``: where
+    the one-line messages go (default: printed above the bar). Returns
+    {"report": path, "failed": [run names]}.
     """
-    from pursuit import __version__
-    from pursuit.experiments.report import build_report
-
     if scale not in SCALES:
         raise UsageError(f"--scale: {scale!r} is not one of {', '.join(SCALES)}")
-    if not isinstance(seeds, int) or seeds < 1:
+    if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
         raise UsageError(f"--seeds: {seeds!r} out of range; allowed [1, 100]")
     exps = expand(exps)
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    with FolderLock(out, "reproduction folder"):
+        return _reproduce(exps, scale, seeds, out, backend, address, workers, device, log, progress)
+
+
+def _reproduce(
+    exps: list[str],
+    scale: str,
+    seeds: int,
+    out: Path,
+    backend: Backend,
+    address: str | None,
+    workers: int | None,
+    device: str,
+    log: Any,
+    progress: Any,
+) -> dict[str, Any]:
+    from tqdm.auto import tqdm
+
+    from pursuit import __version__
+    from pursuit.experiments.report import build_report
+
+    seed_list = _record_request(out, exps, scale, seeds, __version__)
+    train_exps = sorted({TRAINS_FOR[x] for x in exps})
+    specs = training_specs(train_exps, scale, seed_list, device)
+    steps = len(specs) + evaluations(exps, seed_list)
+    if isinstance(progress, bool):
+        bar = tqdm(total=steps, desc="reproduce", unit="step", disable=not progress)
+    else:
+        bar = progress
+        bar.total = (bar.total or 0) + steps
+        bar.refresh()
+    say = log or (bar.write if not bar.disable else print)
+    say(
+        f"reproduce {', '.join(exps)} at scale {scale!r}, seeds {seed_list}: {len(specs)} training "
+        f"runs ({backend} backend) into {out / 'runs'}"
+    )
+    start = time.perf_counter()
+    done = {"n": 0}
+
+    def tick(res: dict[str, Any]) -> None:
+        done["n"] += 1
+        bar.update(1)
+        say(
+            f"  [{done['n']}/{len(specs)}] {res['name']}: {res['status']}"
+            + (f" — {res['error']}" if res.get("error") else "")
+        )
+
+    try:
+        result = run_sweep(
+            specs, out / "runs", backend=backend, workers=workers, address=address, progress=tick
+        )
+        say(f"training finished in {time.perf_counter() - start:.0f} s; evaluating")
+        evaluate_runs(out, exps, seed_list, scale, say, tick=lambda: bar.update(1))
+    finally:
+        if bar is not progress:
+            bar.close()
+    report = build_report(out)
+    return {"report": report, "failed": result.failed}
+
+
+def _record_request(out: Path, exps: list[str], scale: str, seeds: int, version: str) -> list[int]:
+    """Write ``reproduce.json`` (what was asked, merged with earlier calls); the seeds."""
     meta_path = out / "reproduce.json"
     seed_list = list(range(seeds))
-    meta = {"experiments": exps, "scale": scale, "seeds": seed_list, "version": __version__}
+    meta = {"experiments": exps, "scale": scale, "seeds": seed_list, "version": version}
     if meta_path.is_file():  # a later call may add experiments or seeds, never change the scale
         old = json.loads(meta_path.read_text())
         if old.get("scale") != scale:
@@ -133,26 +212,4 @@ def reproduce(
         meta["experiments"] = list(dict.fromkeys(old["experiments"] + exps))
         meta["seeds"] = sorted(set(old["seeds"]) | set(seed_list))
     meta_path.write_text(json.dumps(meta, indent=2))
-    train_exps = sorted({TRAINS_FOR[x] for x in exps})
-    specs = training_specs(train_exps, scale, seed_list, device)
-    log(
-        f"reproduce {', '.join(exps)} at scale {scale!r}, seeds {seed_list}: {len(specs)} training "
-        f"runs ({backend} backend) into {out / 'runs'}"
-    )
-    start = time.perf_counter()
-    done = {"n": 0}
-
-    def tick(res: dict[str, Any]) -> None:
-        done["n"] += 1
-        log(
-            f"  [{done['n']}/{len(specs)}] {res['name']}: {res['status']}"
-            + (f" — {res['error']}" if res.get("error") else "")
-        )
-
-    result = run_sweep(
-        specs, out / "runs", backend=backend, workers=workers, address=address, progress=tick
-    )
-    log(f"training finished in {time.perf_counter() - start:.0f} s; evaluating")
-    evaluate_runs(out, exps, seed_list, scale, log)
-    report = build_report(out)
-    return {"report": report, "failed": result.failed}
+    return seed_list

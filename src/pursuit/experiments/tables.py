@@ -16,13 +16,9 @@ import pandas as pd
 from pursuit.experiments import paper
 from pursuit.experiments.grid import exp_pairs, run_name
 from pursuit.experiments.stats import bootstrap_ci, fmt_ci
+from pursuit.training.runs import read_metrics
 
 ALGOS = paper.ALGOS
-
-
-def read_metrics(run_dir: Path) -> pd.DataFrame | None:
-    path = run_dir / "metrics.csv"
-    return pd.read_csv(path) if path.is_file() else None
 
 
 def training_stats(m: pd.DataFrame, window: float, smooth: int) -> dict[str, float]:

@@ -8,10 +8,10 @@ Everything draws on matplotlib ``Figure`` objects with the Agg canvas, never thr
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 from typing import Any
 
-import matplotlib
 import numpy as np
 from matplotlib import animation
 from matplotlib.artist import Artist
@@ -32,6 +32,7 @@ from pursuit.policies.rollout import Trajectory
 __all__ = ["GIF_FPS", "animate", "plot_trajectories", "render_frame", "save_figure"]
 
 GIF_FPS = 10
+GIF_TITLE_CHARS = 62  # a line of the 8-pt title across the 384-pixel frame
 _OBSTACLE = "0.55"
 
 
@@ -46,11 +47,17 @@ def _new_axes(width_in: float, height_in: float, dpi: float, fixed: bool) -> tup
     return fig, fig.add_subplot()
 
 
+#: Pursuers in warm, evaders in cool hues, each agent its own (tab10, colour-blind aware
+#: order); the marker shape tells the team too (pursuers o, evaders *).
+PURSUER_COLORS = ("tab:red", "tab:orange", "tab:purple", "tab:brown", "tab:pink", "gold")
+EVADER_COLORS = ("tab:blue", "tab:green", "tab:cyan", "tab:olive", "navy", "teal")
+
+
 def _colors(n_p: int, n_e: int) -> list[Any]:
-    """Pursuers in shades of red, evaders in shades of blue."""
-    reds, blues = matplotlib.colormaps["Reds"], matplotlib.colormaps["Blues"]
-    shade = lambda n: np.linspace(0.55, 0.95, n) if n > 1 else np.array([0.8])  # noqa: E731
-    return [reds(x) for x in shade(n_p)] + [blues(x) for x in shade(n_e)]
+    """One distinct colour per agent: warm hues for pursuers, cool for evaders (cycled)."""
+    return [PURSUER_COLORS[i % len(PURSUER_COLORS)] for i in range(n_p)] + [
+        EVADER_COLORS[j % len(EVADER_COLORS)] for j in range(n_e)
+    ]
 
 
 def _arena(ax: Axes, config: ScenarioConfig) -> None:
@@ -79,8 +86,8 @@ def plot_trajectories(
     """Fig 13-style picture of an episode; returns the figure (drawn into ``ax`` if given).
 
     The arena; obstacles (gray discs at their final place, a faint path if they moved);
-    each pursuer's path in shades of red, evaders' in blue, hollow circles at the starts,
-    filled markers at the ends; the pursuers' attack ranges at the end (dashed); an ×
+    each agent's path in its own colour (warm hues for pursuers, cool for evaders), hollow
+    circles at the starts, filled markers at the ends (pursuers ●, evaders ★); the pursuers' attack ranges at the end (dashed); an ×
     where each pursuer first got within attack range, labelled with the step. Units km.
     ``config`` defaults to the one recorded in ``traj``.
     """
@@ -109,13 +116,16 @@ def plot_trajectories(
             ax.annotate(f"t={t}", pos[t, i], xytext=(5, 5), textcoords="offset points", fontsize=8)
     handles = [*ax.get_legend_handles_labels()[0], *_legend_extras()]
     ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8)
-    ax.set_title(title if title is not None else _default_title(traj), fontsize=10)
+    text = title if title is not None else textwrap.fill(_default_title(traj), width=90)
+    ax.set_title(text, fontsize=10)
     return fig
 
 
 def _legend_extras() -> list[Any]:
     return [
         Line2D([], [], marker="o", mfc="white", mec="black", ls="none", label="start"),
+        Line2D([], [], marker="o", color="black", ls="none", ms=7, label="end (pursuer)"),
+        Line2D([], [], marker="*", color="black", ls="none", ms=11, label="end (evader)"),
         Line2D([], [], marker="x", mew=2, color="black", ls="none", label="first in attack range"),
         Line2D([], [], color="black", ls="--", lw=1, label="attack range (end)"),
         Patch(color=_OBSTACLE, alpha=0.7, label="obstacle"),
@@ -267,7 +277,9 @@ def animate(
     config = _config_of(traj, config)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig, ax = _new_axes(4.8, 4.8, 80, True)
-    ax.set_title(_default_title(traj), fontsize=7)
+    title = textwrap.fill(_default_title(traj), width=GIF_TITLE_CHARS)
+    fig.subplots_adjust(top=0.96 - 0.04 * (title.count("\n") + 1))  # room for every line
+    ax.set_title(title, fontsize=8)
     gif = path.suffix.lower() == ".gif"
     scene = _Scene(ax, config, trails=True, blit=gif)
     steps = tqdm(

@@ -16,14 +16,12 @@ from typing import Any
 
 import numpy as np
 
-from pursuit.config import ScenarioConfig, load_scenario
-from pursuit.config.run import SCRIPTED
+from pursuit.config import ScenarioConfig
 from pursuit.env.metrics import EPISODE_COLUMNS, episode_metrics
 from pursuit.env.rng import env_keys
 from pursuit.env.vector import VecEnv
 from pursuit.errors import UsageError
-from pursuit.policies.policy import team_player
-from pursuit.training.runs import read_config
+from pursuit.policies.policy import player_name, player_scenario, team_player
 
 
 @dataclass
@@ -58,12 +56,13 @@ def play(
             out = env.step(joint_action(pursuers, evaders, obs))
             if out.done.any():
                 m = episode_metrics(out, scenario.num_pursuers)
+                before = len(got)
                 for k, e in enumerate(m["env"]):
                     if int(e) not in got:  # only each env's first episode
                         got[int(e)] = {c: m[c][k] for c in EPISODE_COLUMNS}
+                bar.update(len(got) - before)  # per finished episode
             obs = out.obs
         parts.append({c: np.array([got[e][c] for e in range(n)]) for c in EPISODE_COLUMNS})
-        bar.update(n)
     bar.close()
     return {c: np.concatenate([p[c] for p in parts]) for c in EPISODE_COLUMNS}
 
@@ -110,28 +109,54 @@ def summarize(rows: Mapping[str, np.ndarray]) -> dict[str, Any]:
 
 
 def evaluate(
-    pursuers: str | Path,
-    evaders: str | Path,
+    pursuers: Any,
+    evaders: Any,
     scenario: str | Path | ScenarioConfig | None = None,
     episodes: int = 1000,
     seed: int = 0,
     overrides: Mapping[str, Any] | None = None,
     progress: bool = False,
 ) -> EvalResult:
-    """Evaluate a pursuer player against an evader player (run folders or scripted names).
+    """Evaluate a pursuer player against an evader player on ``episodes`` paired episodes.
 
-    The scenario defaults to the pursuers' (or evaders') training scenario, else ``paper``.
+    Each player is a run folder, a scripted name, a :class:`pursuit.Policy` or any object
+    with ``act(obs_team (E, n, D)) -> (E, n, 2)`` (see :mod:`pursuit.policies.policy`).
+    The scenario defaults to the first trained player's training scenario, else ``paper``;
+    ``overrides`` are scenario keys, bare or under ``scenario`` (``{"scenario": "exp3"}``
+    picks a preset). Returns the per-episode rows and their summary with 95 % intervals.
     """
-    if not isinstance(episodes, int) or episodes < 1:
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise UsageError(f"--episodes: {episodes!r} out of range; allowed [1, inf)")
-    if scenario is None:
-        src = next((Path(s) for s in (pursuers, evaders) if str(s) not in SCRIPTED), None)
-        scenario = read_config(src).scenario if src is not None else "paper"
-    cfg = load_scenario(scenario, **dict(overrides or {}))
+    cfg = game_scenario((pursuers, evaders), scenario, overrides)
     rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(1)[0])
     p = team_player(pursuers, "pursuer", cfg, rng)
     e = team_player(evaders, "evader", cfg, rng)
     rows = play(p, e, cfg, episodes, seed, progress=progress)
     summary = summarize(rows)
-    summary.update({"pursuers": str(pursuers), "evaders": str(evaders), "seed": seed})
+    summary.update(
+        {"pursuers": player_name(pursuers), "evaders": player_name(evaders), "seed": seed}
+    )
     return EvalResult(rows, summary)
+
+
+def game_scenario(
+    players: tuple[Any, Any],
+    scenario: str | Path | ScenarioConfig | None,
+    overrides: Mapping[str, Any] | None,
+) -> ScenarioConfig:
+    """The scenario a game is played in: ``scenario`` (default: the players' training one,
+    else paper) with scenario ``overrides`` of either spelling (a preset in them picks the
+    base when ``scenario`` is None)."""
+    from pursuit.config import load_scenario
+    from pursuit.config.overrides import normalize_overrides
+
+    fields = normalize_overrides(dict(overrides or {}), run=False)
+    preset = fields.pop("preset", None)
+    if preset is not None and scenario is not None and str(preset) != str(scenario):
+        raise UsageError(
+            f"--scenario {scenario} and --set scenario={preset} name two scenarios; give one"
+        )
+    base = scenario if scenario is not None else preset
+    if base is None:
+        base = player_scenario(players)
+    return load_scenario(base, **fields)

@@ -1,4 +1,11 @@
-"""The ``render`` command's job: play one episode of two players and draw it to a folder."""
+"""The jobs of ``pursuit rollout`` (record episodes) and ``pursuit render`` (draw one).
+
+``record_players`` plays episodes of two players and writes what happened, without
+drawing: ``trajectory-K.npz`` per episode and one ``metrics.json``. ``render_players``
+draws one episode — played now, or read back from a recorded ``.npz`` — as a PNG and
+(optionally) a GIF. Players are run folders, scripted names, :class:`pursuit.Policy`
+objects or user objects with ``act`` (see :mod:`pursuit.policies.policy`).
+"""
 
 from __future__ import annotations
 
@@ -9,67 +16,140 @@ from typing import Any
 
 import numpy as np
 
-from pursuit.config import ScenarioConfig, load_scenario
+from pursuit.config import ScenarioConfig
+from pursuit.errors import UsageError
 from pursuit.policies.draw import animate as write_animation
 from pursuit.policies.draw import plot_trajectories, save_figure
 from pursuit.policies.rollout import Trajectory, _label, rollout
 
+__all__ = ["record_players", "render_players", "render_trajectory", "summary_line"]
 
-# --------------------------------------------------------------------------- CLI job
-def render_scripted(
-    scenario: str | Path | ScenarioConfig,
-    overrides: Mapping[str, Any],
-    pursuers: str,
-    evaders: str,
+Scenario = str | Path | ScenarioConfig | None
+
+
+def _play(
+    pursuers: Any,
+    evaders: Any,
+    scenario: Scenario,
+    overrides: Mapping[str, Any] | None,
     seed: int,
-    out: Path,
-    animate: bool = True,
-) -> dict[str, Path]:
-    """One episode of scripted policies: see :func:`render_players`."""
-    return render_players(pursuers, evaders, scenario, overrides, seed, out, animate)
-
-
-def render_players(
-    pursuers: str | Path,
-    evaders: str | Path,
-    scenario: str | Path | ScenarioConfig | None = None,
-    overrides: Mapping[str, Any] | None = None,
-    seed: int = 0,
-    out: Path = Path("render-output"),
-    animate: bool = True,
-) -> dict[str, Path]:
-    """One episode of two players — scripted names or trained run folders — drawn to ``out``.
-
-    Writes ``trajectory.png``, ``trajectory.npz``, ``metrics.json`` and, if ``animate``,
-    ``episode.gif``; prints a one-line summary and where the files went. Returns the
-    paths keyed ``figure``, ``trajectory``, ``metrics``, ``animation``. The scenario
-    defaults to the training scenario of a run folder, else ``paper``.
-    """
+    episode: int,
+) -> Trajectory:
+    """Episode ``episode`` under ``seed`` (evaluate's episode k: the same start)."""
+    from pursuit.policies.evaluate import game_scenario
     from pursuit.policies.policy import team_player
-    from pursuit.training.runs import read_config
 
-    if scenario is None:
-        runs = [Path(x) for x in (pursuers, evaders) if Path(x).is_dir()]
-        scenario = read_config(runs[0]).scenario if runs else "paper"
-    config = load_scenario(scenario, **dict(overrides or {}))
+    config = game_scenario((pursuers, evaders), scenario, overrides)
     rng_p, rng_e = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2))
     pol_p = team_player(pursuers, "pursuer", config, rng_p)
     pol_e = team_player(evaders, "evader", config, rng_e)
-    traj = rollout(config, pol_p, pol_e, seed)
-    traj.info["scenario"] = _label(scenario)
+    traj = rollout(config, pol_p, pol_e, seed, episode=episode)
+    traj.info["scenario"] = _game_label((pursuers, evaders), scenario, overrides)
+    return traj
+
+
+def _game_label(players: tuple[Any, Any], scenario: Scenario, overrides: Any) -> str:
+    """The scenario's name for titles: the one given, the preset in the overrides, the
+    default ``paper``, or "training scenario" when a trained player's is used."""
+    from pursuit.config.overrides import normalize_overrides
+    from pursuit.policies.policy import player_scenario
+
+    if scenario is not None:
+        return _label(scenario)
+    preset = normalize_overrides(dict(overrides or {}), run=False).get("preset")
+    if preset is not None:
+        return _label(preset)
+    base = player_scenario(players)
+    return _label(base) if isinstance(base, str) else "training scenario"
+
+
+def record_players(
+    pursuers: Any = "greedy",
+    evaders: Any = "flee",
+    scenario: Scenario = None,
+    overrides: Mapping[str, Any] | None = None,
+    seed: int = 0,
+    episodes: int = 1,
+    out: Path | str = Path("rollout-output"),
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Record ``episodes`` episodes of two players into ``out``; draws nothing.
+
+    Episode k starts where :func:`pursuit.evaluate` with the same seed starts its episode k
+    (paired). Writes ``trajectory-K.npz`` (:class:`Trajectory`, K = 0 … episodes − 1) and
+    ``metrics.json`` (who played, the seed, the scenario and each episode's metrics);
+    prints one summary line per episode and where the files went. Returns the paths
+    (``trajectories``: list, ``metrics``).
+    """
+    from tqdm.auto import tqdm
+
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+        raise UsageError(f"--episodes: {episodes!r} out of range; allowed [1, 10000]")
     out = Path(out)
+    trajs, files = [], []
+    for k in tqdm(range(episodes), desc="rollout", unit="ep", disable=not progress, leave=False):
+        traj = _play(pursuers, evaders, scenario, overrides, seed, k)
+        traj.info["episode"] = k
+        trajs.append(traj)
     out.mkdir(parents=True, exist_ok=True)
-    paths = {
-        "figure": out / "trajectory.png",
-        "trajectory": out / "trajectory.npz",
-        "metrics": out / "metrics.json",
+    for k, traj in enumerate(trajs):
+        files.append(traj.save(out / f"trajectory-{k}.npz"))
+        print(f"episode {k}: {summary_line(traj)}")
+    first = trajs[0]
+    record = {
+        **{k: v for k, v in first.info.items() if k != "episode"},
+        "episodes": [
+            {"episode": k, "file": f.name, "metrics": t.metrics}
+            for k, (t, f) in enumerate(zip(trajs, files))
+        ],
+        "config": first.config,
     }
+    metrics = out / "metrics.json"
+    metrics.write_text(json.dumps(record, indent=2) + "\n")
+    shown = f"{files[0]}" if len(files) == 1 else f"{files[0]} … {files[-1].name}"
+    print(f"wrote {shown} and {metrics}")
+    return {"trajectories": files, "metrics": metrics}
+
+
+def render_players(
+    pursuers: Any = "greedy",
+    evaders: Any = "flee",
+    scenario: Scenario = None,
+    overrides: Mapping[str, Any] | None = None,
+    seed: int = 0,
+    out: Path | str = Path("render-output"),
+    animate: bool = True,
+    episode: int = 0,
+) -> dict[str, Path]:
+    """Play episode ``episode`` of two players and draw it: ``trajectory.png`` and, if
+    ``animate``, ``episode.gif`` in ``out``. The scenario defaults to the first trained
+    player's, else ``paper``. Prints a one-line summary and where the files went."""
+    traj = _play(pursuers, evaders, scenario, overrides, seed, episode)
+    return _draw(traj, Path(out), "trajectory.png", "episode.gif", animate)
+
+
+def render_trajectory(
+    path: Path | str, out: Path | str = Path("render-output"), animate: bool = True
+) -> dict[str, Path]:
+    """Draw a recorded episode (a ``trajectory-K.npz`` of ``pursuit rollout``): ``<name>.png``
+    and, if ``animate``, ``<name>.gif`` in ``out``."""
+    path = Path(path)
+    if not path.is_file():
+        raise UsageError(f"--trajectory {path}: no such file (record one with pursuit rollout)")
+    try:
+        traj = Trajectory.load(path)
+    except (OSError, ValueError, KeyError) as exc:
+        raise UsageError(f"--trajectory {path}: not a recorded trajectory ({exc})") from None
+    return _draw(traj, Path(out), f"{path.stem}.png", f"{path.stem}.gif", animate)
+
+
+def _draw(traj: Trajectory, out: Path, png: str, gif: str, animate: bool) -> dict[str, Path]:
+    config = traj.scenario()
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {"figure": out / png}
     save_figure(plot_trajectories(traj, config), paths["figure"])
-    traj.save(paths["trajectory"])
-    record = {**traj.info, "metrics": traj.metrics, "config": traj.config}
-    paths["metrics"].write_text(json.dumps(record, indent=2) + "\n")
     if animate:
-        paths["animation"] = write_animation(traj, config, out / "episode.gif")
+        paths["animation"] = write_animation(traj, config, out / gif)
     print(summary_line(traj))
     print(f"wrote {', '.join(str(p) for p in paths.values())}")
     return paths

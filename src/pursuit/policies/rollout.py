@@ -16,6 +16,7 @@ import numpy as np
 
 from pursuit.config import ScenarioConfig, load_scenario, to_dict
 from pursuit.env.metrics import episode_metrics, episode_record, partial_metrics
+from pursuit.env.rng import env_keys
 from pursuit.env.terminal import terminal_state
 from pursuit.env.vector import VecEnv
 from pursuit.errors import UsageError
@@ -38,7 +39,7 @@ class Trajectory:
     in_range: np.ndarray  # (T, P) bool: pursuer within attack range of an evader at step t+1
     collided: np.ndarray  # (T, N) bool: inside an obstacle
     rewards: np.ndarray  # (T, N) float32
-    metrics: dict[str, float | int | None]  # SPEC §5, see pursuit.env.metrics.EPISODE_COLUMNS
+    metrics: dict[str, float | int | None]  # docs/spec.md §5: pursuit.env.metrics.EPISODE_COLUMNS
     agent_names: tuple[str, ...]
     num_pursuers: int
     config: dict[str, Any] = field(default_factory=dict)  # the scenario, as plain data
@@ -112,12 +113,15 @@ def rollout(
     evader_policy: TeamPolicy,
     seed: int,
     max_steps: int | None = None,
+    episode: int = 0,
 ) -> Trajectory:
     """Play one episode from ``reset(seed)`` and record env 0 of the VecEnv.
 
     A policy is anything with ``act(obs_team (E, n, D)) -> (E, n, 2)``. The recording stops
     at the episode's end, or after ``max_steps`` steps (the metrics are then those of the
-    unfinished episode). Given a scenario, a VecEnv with one env is made for it.
+    unfinished episode). Given a scenario, a VecEnv with one env is made for it, and
+    ``episode`` k starts where episode k of :func:`pursuit.evaluate` with the same seed does
+    (env k's stream); with a VecEnv given, ``episode`` must be 0.
     """
     env = (
         env_or_scenario
@@ -127,7 +131,13 @@ def rollout(
     limit = env.config.max_steps if max_steps is None else int(max_steps)
     if limit < 1:
         raise UsageError(f"max_steps: {max_steps!r} out of range; allowed [1, inf) or None")
-    obs = env.reset(seed=seed)
+    if episode and isinstance(env_or_scenario, VecEnv):
+        raise UsageError("rollout: episode > 0 needs a scenario, not a VecEnv")
+    if episode:
+        env.state = env.state._replace(rng=env_keys(int(seed), 1, first=int(episode)))
+        obs = env.reset()
+    else:
+        obs = env.reset(seed=seed)
     states = [env.state]
     in_range, collided, rewards = [], [], []
     metrics: dict[str, np.ndarray] | None = None

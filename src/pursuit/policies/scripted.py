@@ -25,7 +25,7 @@ import numpy as np
 
 from pursuit.config import ScenarioConfig
 from pursuit.env.params import ray_angles
-from pursuit.errors import UsageError
+from pursuit.errors import ActionError, UsageError
 
 __all__ = [
     "SCRIPTED",
@@ -41,6 +41,7 @@ __all__ = [
     "make_scripted",
     "random",
     "still",
+    "unknown_name",
 ]
 
 ScriptedName = Literal["greedy", "flee", "still", "random"]
@@ -245,12 +246,24 @@ class ScriptedPolicy:
 _POLICIES = {"greedy": greedy, "flee": flee, "still": still}
 
 
+def unknown_name(
+    what: str,
+    value: object,
+    allowed: tuple[str, ...],
+    also: str = "allowed:",
+    nearest: tuple[str, ...] | None = None,
+) -> str:
+    """The one message for an unknown name: ``what: 'fle' is unknown; did you mean 'flee'?
+    (allowed: …)``; ``nearest`` are the names to suggest from (default ``allowed``)."""
+    near = difflib.get_close_matches(str(value), nearest or allowed, n=1)
+    hint = f"; did you mean {near[0]!r}?" if near else ""
+    return f"{what}: {str(value)!r} is unknown{hint} ({also} {', '.join(allowed)})"
+
+
 def _choice(what: str, value: object, allowed: tuple[str, ...]) -> str:
     if value in allowed:
         return str(value)
-    near = difflib.get_close_matches(str(value), allowed, n=1)
-    hint = f"; did you mean {near[0]!r}?" if near else ""
-    raise UsageError(f"{what} {value!r} is unknown{hint} (allowed: {', '.join(allowed)})")
+    raise UsageError(unknown_name(what, value, allowed))
 
 
 def make_scripted(
@@ -271,7 +284,19 @@ def make_scripted(
 def joint_action(
     pursuers: TeamPolicy, evaders: TeamPolicy, obs: dict[str, np.ndarray]
 ) -> np.ndarray:
-    """(E, N, 2) float32: both teams' forces, pursuers first, for a VecEnv's ``obs`` dict."""
-    a_p = np.asarray(pursuers.act(obs["pursuer"]), dtype=np.float32)
-    a_e = np.asarray(evaders.act(obs["evader"]), dtype=np.float32)
-    return np.concatenate([a_p, a_e], axis=1)
+    """(E, N, 2) float32: both teams' forces, pursuers first, for a VecEnv's ``obs`` dict.
+
+    A player whose ``act`` returns another shape is named in an ActionError.
+    """
+    parts = []
+    for team, player in (("pursuer", pursuers), ("evader", evaders)):
+        o = obs[team]
+        a = np.asarray(player.act(o), dtype=np.float32)
+        if a.shape != (*o.shape[:2], 2):
+            name = getattr(player, "name", type(player).__name__)
+            raise ActionError(
+                f"{team} player {name}: act() returned shape {a.shape} for observations "
+                f"{o.shape}; expected {(*o.shape[:2], 2)} (envs, {team}s, force x/y in [-1, 1])"
+            )
+        parts.append(a)
+    return np.concatenate(parts, axis=1)

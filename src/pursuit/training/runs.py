@@ -1,22 +1,32 @@
-"""Run folders: the resolved config beside the metrics, checkpoints and TensorBoard logs.
+"""Run folders: where everything of one training run lies, and who may write it.
 
-Layout of ``run_dir``::
+Layout of ``run_dir`` (:class:`RunPaths` names each path)::
 
     config.toml        the resolved RunConfig (every field), the run's identity
-    metrics.csv        one row per finished episode (SPEC §5), append-only
+    metrics.csv        one row per finished episode (docs/spec.md §5), append-only
     checkpoints/       crash-safe checkpoints (pursuit.training.checkpoint)
     tb/                TensorBoard scalars
+    timing.json        wall and CPU seconds of each training session (not in checkpoints)
     DONE               written when training reached its episode count
+    .lock              held (flock) by the one process writing the folder; holds its PID
+
+This module owns the layout, the lock, the one resume rule (:func:`blocking_changes`),
+the timing record and reading the metrics back; :mod:`pursuit.training.train` keeps the
+loop.
 """
 
 from __future__ import annotations
 
 import csv
+import fcntl
 import json
 import os
+import shlex
+import time
 from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -25,9 +35,16 @@ from pursuit.config.run import RunConfig, load_run
 from pursuit.env.metrics import EPISODE_COLUMNS
 from pursuit.errors import CheckpointError, UsageError
 
+if TYPE_CHECKING:
+    import pandas as pd
+
 CONFIG = "config.toml"
 METRICS = "metrics.csv"
+CHECKPOINTS = "checkpoints"
+TB = "tb"
+TIMING = "timing.json"
 DONE = "DONE"
+LOCK = ".lock"
 METRIC_FIELDS = ("episode", "env", *EPISODE_COLUMNS, "env_steps", "updates")
 
 #: Fields that may change on resume without changing what is computed.
@@ -43,19 +60,109 @@ RESUMABLE_CHANGES = frozenset(
 )
 
 
+@dataclass(frozen=True)
+class RunPaths:
+    """Every path of a run folder."""
+
+    root: Path
+
+    @property
+    def config(self) -> Path:
+        return self.root / CONFIG
+
+    @property
+    def metrics(self) -> Path:
+        return self.root / METRICS
+
+    @property
+    def checkpoints(self) -> Path:
+        return self.root / CHECKPOINTS
+
+    @property
+    def tb(self) -> Path:
+        return self.root / TB
+
+    @property
+    def timing(self) -> Path:
+        return self.root / TIMING
+
+    @property
+    def done(self) -> Path:
+        return self.root / DONE
+
+    @property
+    def lock(self) -> Path:
+        return self.root / LOCK
+
+
+def resume_command(run_dir: Path | str) -> str:
+    """The exact command that continues the run in ``run_dir``."""
+    return f"pursuit train --run-dir {shlex.quote(str(run_dir))} --resume"
+
+
+# --------------------------------------------------------------------------- the lock
+class FolderLock:
+    """An exclusive ``flock`` on ``folder/.lock`` for the life of the writing process.
+
+    The kernel drops a flock when its holder exits, however it exits (``kill -9``
+    included), so a stale lock file never blocks. The file is never deleted: deleting it
+    would let a second process lock a fresh file while a first still holds the old one.
+    """
+
+    def __init__(self, folder: Path | str, what: str = "run folder") -> None:
+        self.folder, self.what = Path(folder), what
+        self.path = self.folder / LOCK
+        self._fh: Any = None
+
+    def acquire(self) -> FolderLock:
+        """Create the folder if needed and take the lock, or raise UsageError at once."""
+        self.folder.mkdir(parents=True, exist_ok=True)
+        fh = open(self.path, "a+")  # noqa: SIM115 (held until release())
+        try:
+            fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            fh.seek(0)
+            pid = fh.read().strip() or "unknown"
+            fh.close()
+            raise UsageError(
+                f"{self.folder}: this {self.what} is being written by another pursuit process "
+                f"(PID {pid}); wait for it to finish or stop it (a stopped run resumes with "
+                "--resume)"
+            ) from None
+        fh.seek(0)
+        fh.truncate()
+        fh.write(f"{os.getpid()}\n")
+        fh.flush()
+        self._fh = fh
+        return self
+
+    def release(self) -> None:
+        if self._fh is not None:
+            fh, self._fh = self._fh, None
+            fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
+            fh.close()
+
+    @property
+    def held(self) -> bool:
+        return self._fh is not None
+
+    def __enter__(self) -> FolderLock:
+        return self.acquire()
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()
+
+
+# --------------------------------------------------------------------------- config
 def _toml_value(v: Any) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, str):
         return json.dumps(v)
     if isinstance(v, float):
-        return (
-            repr(v)
-            if np.isfinite(v)
-            else ("inf" if v > 0 else "-inf")
-            if not np.isnan(v)
-            else "nan"
-        )
+        if np.isnan(v):
+            return "nan"
+        return repr(v) if np.isfinite(v) else ("inf" if v > 0 else "-inf")
     if isinstance(v, (list, tuple)):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
     return str(v)
@@ -80,6 +187,11 @@ def dump_toml(data: Mapping[str, Any], prefix: str = "") -> str:
     return out
 
 
+def config_toml(run: RunConfig, header: str = "written by pursuit train") -> str:
+    """``run`` as the TOML text of a ``config.toml`` (loadable back with ``--config``)."""
+    return f"# Resolved configuration of this run ({header}).\n" + dump_toml(to_dict(run))
+
+
 def flatten(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
     out: dict[str, Any] = {}
     for k, v in d.items():
@@ -91,10 +203,20 @@ def flatten(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
     return out
 
 
-def config_diff(old: RunConfig, new: RunConfig) -> dict[str, tuple[Any, Any]]:
-    """{dotted field: (old, new)} for every field that differs."""
-    a, b = flatten(to_dict(old)), flatten(to_dict(new))
+def config_diff(
+    old: RunConfig | Mapping[str, Any], new: RunConfig | Mapping[str, Any]
+) -> dict[str, tuple[Any, Any]]:
+    """{dotted field: (old, new)} for every field that differs (configs or their dicts)."""
+    a, b = (flatten(x if isinstance(x, Mapping) else to_dict(x)) for x in (old, new))
     return {k: (a.get(k), b.get(k)) for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)}
+
+
+def blocking_changes(
+    old: RunConfig | Mapping[str, Any], new: RunConfig | Mapping[str, Any]
+) -> dict[str, tuple[Any, Any]]:
+    """The resume rule: the differing fields a resume may not change (all but
+    :data:`RESUMABLE_CHANGES`, which change the speed or the length, not the computation)."""
+    return {k: v for k, v in config_diff(old, new).items() if k not in RESUMABLE_CHANGES}
 
 
 def format_diff(diff: Mapping[str, tuple[Any, Any]]) -> str:
@@ -102,37 +224,66 @@ def format_diff(diff: Mapping[str, tuple[Any, Any]]) -> str:
 
 
 def write_config(run_dir: Path, run: RunConfig) -> None:
-    text = "# Resolved configuration of this run (written by pursuit train).\n" + dump_toml(
-        to_dict(run)
-    )
     tmp = run_dir / f".{CONFIG}.tmp"
-    tmp.write_text(text)
+    tmp.write_text(config_toml(run))
     os.replace(tmp, run_dir / CONFIG)
 
 
-def read_config(run_dir: Path) -> RunConfig:
-    path = run_dir / CONFIG
-    if not path.is_file():
+def has_run(run_dir: Path | str) -> bool:
+    return (Path(run_dir) / CONFIG).is_file()
+
+
+def read_config(run_dir: Path | str) -> RunConfig:
+    run_dir = Path(run_dir)
+    if not has_run(run_dir):
         raise UsageError(f"{run_dir}: not a pursuit run folder (no {CONFIG})")
-    return load_run(None, path)
+    return load_run(None, run_dir / CONFIG)
+
+
+# --------------------------------------------------------------------------- opening
+def check_resumable(run_dir: Path, resume: bool) -> None:
+    """Refuse, before anything is created, a folder that cannot hold this run's writer."""
+    if run_dir.exists() and not run_dir.is_dir():
+        raise UsageError(f"--run-dir {run_dir}: exists and is not a folder")
+    if resume and not has_run(run_dir):
+        raise UsageError(
+            f"--run-dir {run_dir}: holds no pursuit run to resume (no {CONFIG}); drop "
+            "--resume to start a new run there"
+        )
+
+
+def open_run_dir(
+    run_dir: Path, run: RunConfig, resume: bool, overwrite: bool
+) -> tuple[FolderLock, bool]:
+    """Lock ``run_dir`` and create or check it; returns (the held lock, whether to resume).
+
+    The lock is taken before anything is read or written, so a second writer is refused
+    at once (UsageError naming the folder and the holder's PID) and never touches it.
+    """
+    check_resumable(run_dir, resume)
+    lock = FolderLock(run_dir).acquire()
+    try:
+        return lock, prepare_run_dir(run_dir, run, resume, overwrite)
+    except BaseException:
+        lock.release()
+        raise
 
 
 def prepare_run_dir(run_dir: Path, run: RunConfig, resume: bool, overwrite: bool) -> bool:
-    """Create or check ``run_dir``. Returns True when an existing run is to be resumed.
+    """Create or check ``run_dir`` (the caller holds its lock). Returns True when an
+    existing run is to be resumed.
 
     A folder holding a different run is refused unless ``overwrite``; the same run is
-    refused unless ``resume`` (so nothing is silently retrained or mixed).
+    refused unless ``resume`` (so nothing is silently retrained or mixed); ``resume``
+    without a run is refused (:func:`check_resumable`).
     """
-    if run_dir.exists() and not run_dir.is_dir():
-        raise UsageError(f"--run-dir {run_dir}: exists and is not a folder")
-    has_run = (run_dir / CONFIG).is_file()
-    if has_run and overwrite:
-        import shutil
-
-        shutil.rmtree(run_dir)
-        has_run = False
-    if not has_run:
-        if run_dir.is_dir() and any(run_dir.iterdir()) and not overwrite:
+    check_resumable(run_dir, resume)
+    found = has_run(run_dir)
+    if found and overwrite:
+        _empty(run_dir)
+        found = False
+    if not found:
+        if run_dir.is_dir() and _entries(run_dir) and not overwrite:
             raise UsageError(
                 f"--run-dir {run_dir}: folder is not empty and holds no pursuit run; "
                 "choose another folder or pass --overwrite"
@@ -148,7 +299,7 @@ def prepare_run_dir(run_dir: Path, run: RunConfig, resume: bool, overwrite: bool
             f"--run-dir {run_dir}: holds {what}; pass --resume to continue it "
             "or --overwrite to start again"
         )
-    blocking = {k: v for k, v in diff.items() if k not in RESUMABLE_CHANGES}
+    blocking = blocking_changes(old, run)
     if blocking:
         raise CheckpointError(
             f"{run_dir}: cannot resume with a different configuration: {format_diff(blocking)}"
@@ -158,6 +309,23 @@ def prepare_run_dir(run_dir: Path, run: RunConfig, resume: bool, overwrite: bool
     return True
 
 
+def _entries(folder: Path) -> list[Path]:
+    """The folder's contents, less the lock file (which a writer creates first)."""
+    return [p for p in folder.iterdir() if p.name != LOCK]
+
+
+def _empty(folder: Path) -> None:
+    """Delete everything in ``folder`` but its lock (held by the caller)."""
+    import shutil
+
+    for p in _entries(folder):
+        if p.is_dir() and not p.is_symlink():
+            shutil.rmtree(p)
+        else:
+            p.unlink()
+
+
+# --------------------------------------------------------------------------- metrics
 class MetricsWriter:
     """Append-only CSV of per-episode rows; truncated back to a checkpoint on resume."""
 
@@ -204,3 +372,37 @@ class MetricsWriter:
 
     def close(self) -> None:
         self.fh.close()
+
+
+def read_metrics(run_dir: Path | str) -> pd.DataFrame | None:
+    """A run's ``metrics.csv`` as a DataFrame (one row per episode), None if it has none."""
+    import pandas as pd
+
+    path = Path(run_dir) / METRICS
+    return pd.read_csv(path) if path.is_file() else None
+
+
+# --------------------------------------------------------------------------- timing
+def record_timing(run_dir: Path, wall: float, cpu: float, episodes: int) -> None:
+    """Append this session's wall and CPU seconds to ``timing.json`` (kept out of the
+    checkpoints, which must be bit-identical between runs)."""
+    path = Path(run_dir) / TIMING
+    sessions = json.loads(path.read_text()) if path.is_file() else []
+    sessions.append(
+        {
+            "wall_s": round(wall, 3),
+            "cpu_s": round(cpu, 3),
+            "episodes_end": episodes,
+            "ended": time.time(),
+        }
+    )
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(sessions, indent=1))
+    os.replace(tmp, path)
+
+
+def run_seconds(run_dir: Path | str) -> tuple[float, float]:
+    """(wall, CPU) seconds spent training a run folder, over all its sessions."""
+    path = Path(run_dir) / TIMING
+    sessions = json.loads(path.read_text()) if path.is_file() else []
+    return sum(x["wall_s"] for x in sessions), sum(x["cpu_s"] for x in sessions)

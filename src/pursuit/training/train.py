@@ -1,6 +1,6 @@
 """Training: collect → store → update → log → checkpoint, one algorithm per team.
 
-The cadence is SPEC §4's (openai/maddpg): one update round — a gradient step for every
+The cadence is docs/spec.md §4's (openai/maddpg): one update round — a gradient step for every
 agent of every learned team — each ``update_every`` env steps counted over all envs, once
 the buffer holds ``warmup`` transitions. The number of envs changes the speed of a run,
 not its number of episodes or updates.
@@ -26,23 +26,30 @@ import torch
 from pursuit.algos.learner import Learner, seed63
 from pursuit.config import ConfigError, to_dict
 from pursuit.config.run import RunConfig
-from pursuit.env.metrics import episode_metrics
+from pursuit.env.metrics import EPISODE_COLUMNS, episode_metrics
 from pursuit.env.state import EnvState
-from pursuit.env.vector import VecEnv
+from pursuit.env.vector import TeamObs, VecEnv
 from pursuit.errors import CheckpointError, Interrupted, NumericalError, UsageError
 from pursuit.training import checkpoint
 from pursuit.training.buffer import ReplayBuffer
 from pursuit.training.runs import (
-    DONE,
-    METRICS,
-    RESUMABLE_CHANGES,
+    CHECKPOINTS,
+    FolderLock,
     MetricsWriter,
-    flatten,
+    RunPaths,
+    blocking_changes,
+    check_resumable,
     format_diff,
+    open_run_dir,
     prepare_run_dir,
+    record_timing,
+    resume_command,
+    run_seconds,
 )
 
-CKPT_DIR = "checkpoints"
+__all__ = ["Counters", "TrainResult", "Trainer", "run_seconds", "train"]
+
+CKPT_DIR = CHECKPOINTS  # kept for callers of 0.3.0
 
 
 @dataclass
@@ -57,12 +64,21 @@ class Counters:
 
 @dataclass
 class TrainResult:
+    """Counters at the end of ``train``; ``episodes_before`` is where this session began
+    (equal to ``episodes`` when a finished run was resumed with nothing left to train)."""
+
     run_dir: Path
     episodes: int
     updates: int
     env_steps: int
     seconds: float
     checkpoint: Path | None
+    episodes_before: int = 0
+    target: int = 0
+
+    @property
+    def already_finished(self) -> bool:
+        return self.episodes_before >= self.target > 0
 
 
 class StopFlag:
@@ -95,7 +111,12 @@ class StopFlag:
 
 
 class Trainer:
-    """Holds every piece of a run; ``run()`` trains to the configured episode count."""
+    """Holds every piece of a run; ``run_loop()`` trains to the configured episode count.
+
+    The run folder is locked (:class:`pursuit.training.runs.FolderLock`) from construction
+    until ``run_loop`` ends, however it ends, or until :meth:`close`: a second writer of the
+    same folder is refused at once.
+    """
 
     def __init__(
         self,
@@ -106,7 +127,22 @@ class Trainer:
         progress: bool = True,
     ) -> None:
         self.run, self.run_dir, self.progress = run, Path(run_dir), progress
-        t = run.train
+        self.paths = RunPaths(self.run_dir)
+        check_resumable(self.run_dir, bool(resume))
+        # An existing folder is locked first, so a second writer is refused before any
+        # work; a new one only once the config is known to run (a refused run leaves no
+        # folder behind).
+        self.lock: FolderLock | None = (
+            FolderLock(self.run_dir).acquire() if self.run_dir.is_dir() else None
+        )
+        try:
+            self._setup(resume, overwrite)
+        except BaseException:
+            self.close()
+            raise
+
+    def _setup(self, resume: bool | str, overwrite: bool) -> None:
+        run, t = self.run, self.run.train
         if t.device.startswith("cuda") and not torch.cuda.is_available():
             raise UsageError(f"train.device: {t.device!r} but CUDA is not available here; use cpu")
         torch.set_num_threads(t.threads or os.cpu_count() or 1)
@@ -125,29 +161,39 @@ class Trainer:
         self.buffer = ReplayBuffer(t.buffer_size, shapes, cfg.num_agents, seed=buf_ss)
         self.learner = Learner(run, seed=seed63(learn_ss))
         first_obs = self.env.reset()
-        resuming = prepare_run_dir(self.run_dir, run, bool(resume), overwrite)
+        if self.lock is None:
+            self.lock, resuming = open_run_dir(self.run_dir, run, bool(resume), overwrite)
+        else:
+            resuming = prepare_run_dir(self.run_dir, run, bool(resume), overwrite)
         self.c = Counters()
-        self.ckpt_root = self.run_dir / CKPT_DIR
+        self.ckpt_root = self.paths.checkpoints
         checkpoint.clean_temporaries(self.ckpt_root)
         self.last_ckpt: Path | None = None
+        keep_rows: int | None = None
+        self.obs = first_obs
         if resuming:
             path = checkpoint.latest(self.ckpt_root, auto=resume == "auto")
             if path is None:
                 warnings.warn(
                     f"{self.ckpt_root}: no checkpoint yet; training {self.run_dir} from the start",
-                    stacklevel=2,
+                    stacklevel=3,
                 )
-                self.obs = first_obs
                 keep_rows = 0
             else:
                 self._restore(path)
                 keep_rows = self.c.metrics_rows
-        else:
-            self.obs = first_obs
-            keep_rows = None
-        self.metrics = MetricsWriter(self.run_dir / METRICS, keep_rows)
+        self.metrics = MetricsWriter(self.paths.metrics, keep_rows)
         self.recent: deque[float] = deque(maxlen=100)
+        self.window = _Window()
         self.last_stats: dict[str, torch.Tensor] = {}
+
+    def close(self) -> None:
+        """Close the metrics file and release the run folder's lock (idempotent)."""
+        metrics = getattr(self, "metrics", None)
+        if metrics is not None and not metrics.fh.closed:
+            metrics.close()
+        if self.lock is not None:
+            self.lock.release()
 
     # ---------------------------------------------------------------- state
     def state(self) -> dict[str, Any]:
@@ -201,12 +247,7 @@ class Trainer:
         data = checkpoint.load(path)
         saved = data["manifest"].get("meta", {}).get("config")
         if isinstance(saved, dict):  # the checkpoint says which run wrote it
-            old, new = flatten(saved), flatten(to_dict(self.run))
-            diff = {
-                k: (old.get(k), new.get(k))
-                for k in sorted(set(old) | set(new))
-                if old.get(k) != new.get(k) and k not in RESUMABLE_CHANGES
-            }
+            diff = blocking_changes(saved, self.run)
             if diff:
                 raise CheckpointError(
                     f"{path}: written by a different configuration: {format_diff(diff)}"
@@ -223,7 +264,7 @@ class Trainer:
             ) from None
         self.env.state = EnvState(**{k: np.asarray(v) for k, v in st["env"].items()})
         self.env._seed = int(st["env_seed"])
-        self.obs = {k: np.asarray(v) for k, v in st["obs"].items()}
+        self.obs = TeamObs({k: np.asarray(v) for k, v in st["obs"].items()})
         self.env.obs = self.obs
         self.last_ckpt = path
 
@@ -248,6 +289,7 @@ class Trainer:
             self.c.episodes += n
             self.c.metrics_rows += n
             self.recent.extend(rows["success"].tolist())
+            self.window.add(rows)
 
     def updates_due(self, steps_before: int) -> int:
         if len(self.buffer) < self.run.warmup or not self.learner.teams:
@@ -268,10 +310,19 @@ class Trainer:
             self.c.updates += 1
 
     def run_loop(self) -> TrainResult:
+        """Train to ``train.episodes``; checkpoint, log, stop cleanly on SIGINT/SIGTERM.
+        Releases the run folder's lock when it returns or raises."""
+        try:
+            return self._loop()
+        finally:
+            self.close()
+
+    def _loop(self) -> TrainResult:
         from tqdm.auto import tqdm
 
         t = self.run.train
         start, cpu0 = time.perf_counter(), time.process_time()
+        before = self.c.episodes
         # Denormal floats (tiny Adam moments, near-dead ReLUs) run ~100x slower on x86 CPUs;
         # flushing them to zero while training speeds a round up ~15 %. It is process-wide
         # CPU state, so it is switched off again when the loop ends.
@@ -284,13 +335,8 @@ class Trainer:
             dynamic_ncols=True,
             desc="train",
         )
-        tb = (
-            _TensorBoard(self.run_dir / "tb", self.c.episodes)
-            if self.progress is not None
-            else None
-        )
-        last_log = self.c.episodes
-        steps0 = self.c.env_steps
+        tb = _TensorBoard(self.paths.tb, self.c.episodes)
+        speed = _Speed(self.c, start)
         try:
             with StopFlag() as stop:
                 while self.c.episodes < t.episodes:
@@ -301,40 +347,26 @@ class Trainer:
                         bar.update(min(self.c.episodes, t.episodes) - min(before_eps, t.episodes))
                         if self.c.episodes // t.checkpoint_every > before_eps // t.checkpoint_every:
                             self.save()
-                        if self.c.episodes - last_log >= t.log_every:
-                            last_log = self.c.episodes
-                            rate = (self.c.env_steps - steps0) / max(
-                                time.perf_counter() - start, 1e-9
-                            )
-                            cap = float(np.mean(self.recent)) if self.recent else 0.0
-                            bar.set_postfix(
-                                steps_s=f"{rate:,.0f}", capture=f"{cap:.2f}", updates=self.c.updates
-                            )
-                            if tb is not None:
-                                tb.log(
-                                    self.c.episodes, cap, self.last_stats, self.run_dir / METRICS
-                                )
+                        if self.c.episodes - speed.episode >= t.log_every:
+                            self._log(bar, tb, speed)
                     if stop.signum is not None:
                         path = self.save()
                         raise Interrupted(
                             f"stopped by {signal.Signals(stop.signum).name} at episode "
-                            f"{self.c.episodes}; checkpoint {path} verified. "
-                            "Continue with --resume"
+                            f"{self.c.episodes}; checkpoint {path} verified. Continue with "
+                            f"--resume: {resume_command(self.run_dir)}"
                         )
             if self.last_ckpt is None or self.last_ckpt.name != checkpoint.checkpoint_name(
                 self.c.episodes, self.c.updates, self.c.vec_steps
             ):
                 self.save()
-            (self.run_dir / DONE).write_text(
-                f"{self.c.episodes} episodes, {self.c.updates} updates\n"
-            )
+            self.paths.done.write_text(f"{self.c.episodes} episodes, {self.c.updates} updates\n")
         finally:
             torch.set_flush_denormal(False)
             bar.close()
             self.metrics.close()
-            if tb is not None:
-                tb.close()
-            _record_timing(
+            tb.close()
+            record_timing(
                 self.run_dir,
                 time.perf_counter() - start,
                 time.process_time() - cpu0,
@@ -347,7 +379,19 @@ class Trainer:
             self.c.env_steps,
             time.perf_counter() - start,
             self.last_ckpt,
+            episodes_before=before,
+            target=t.episodes,
         )
+
+    def _log(self, bar: Any, tb: _TensorBoard, speed: _Speed) -> None:
+        """Every ``log_every`` episodes: the bar's postfix and the TensorBoard scalars."""
+        rates = speed.tick(self.c)
+        cap = float(np.mean(self.recent)) if self.recent else 0.0
+        bar.set_postfix(
+            steps_s=f"{rates['env_steps_per_s']:,.0f}", capture=f"{cap:.2f}", updates=self.c.updates
+        )
+        episodes = {**self.window.pop(), "capture_rate_recent": cap}  # recent: last 100
+        tb.log(self.c.episodes, episodes, rates, self.last_stats)
 
 
 def train(
@@ -362,54 +406,82 @@ def train(
 
 
 # ------------------------------------------------------------------------ helpers
-TIMING = "timing.json"
+class _Window:
+    """The episodes finished since the last log, for the TensorBoard means."""
 
+    def __init__(self) -> None:
+        self.parts: list[dict[str, np.ndarray]] = []
 
-def _record_timing(run_dir: Path, wall: float, cpu: float, episodes: int) -> None:
-    """Append this session's wall and CPU seconds to ``timing.json`` (kept out of the
-    checkpoints, which must be bit-identical between runs)."""
-    import json
+    def add(self, rows: dict[str, np.ndarray]) -> None:
+        self.parts.append(rows)
 
-    path = run_dir / TIMING
-    sessions = json.loads(path.read_text()) if path.is_file() else []
-    sessions.append(
-        {
-            "wall_s": round(wall, 3),
-            "cpu_s": round(cpu, 3),
-            "episodes_end": episodes,
-            "ended": time.time(),
+    def pop(self) -> dict[str, float]:
+        """Means over the window's episodes (first capture: over captures), then empty it."""
+        if not self.parts:
+            return {}
+        cols = {k: np.concatenate([p[k] for p in self.parts]) for k in EPISODE_COLUMNS}
+        self.parts = []
+        first = cols["first_capture_step"]
+        return {
+            "return_pursuers": float(cols["return_pursuers"].mean()),
+            "return_evaders": float(cols["return_evaders"].mean()),
+            "success_rate": float(cols["success"].mean()),
+            "first_capture_step": float(np.nanmean(first)) if np.isfinite(first).any() else np.nan,
+            "capture_events": float(cols["capture_events"].mean()),
+            "collision_rate_pursuers": float(cols["collided_pursuers"].mean()),
+            "collision_rate_evaders": float(cols["collided_evaders"].mean()),
         }
-    )
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(sessions, indent=1))
-    os.replace(tmp, path)
 
 
-def run_seconds(run_dir: Path) -> tuple[float, float]:
-    """(wall, CPU) seconds spent training a run folder, over all its sessions."""
-    import json
+class _Speed:
+    """Env steps and update rounds per second since the previous log."""
 
-    path = run_dir / TIMING
-    sessions = json.loads(path.read_text()) if path.is_file() else []
-    return sum(x["wall_s"] for x in sessions), sum(x["cpu_s"] for x in sessions)
+    def __init__(self, c: Counters, start: float) -> None:
+        self.episode, self.steps, self.updates, self.time = (
+            c.episodes,
+            c.env_steps,
+            c.updates,
+            start,
+        )
+
+    def tick(self, c: Counters) -> dict[str, float]:
+        now = time.perf_counter()
+        dt = max(now - self.time, 1e-9)
+        rates = {
+            "env_steps_per_s": (c.env_steps - self.steps) / dt,
+            "updates_per_s": (c.updates - self.updates) / dt,
+        }
+        self.episode, self.steps, self.updates, self.time = c.episodes, c.env_steps, c.updates, now
+        return rates
 
 
 class _TensorBoard:
-    """Scalars every ``log_every`` episodes; created lazily so tests need not import it."""
+    """Scalars every ``log_every`` episodes; the writer is made at the first log, so a run
+    that never logs (and the tests) need not import TensorBoard."""
 
     def __init__(self, path: Path, purge_step: int) -> None:
         self.path, self.purge_step = path, purge_step
         self.writer: Any = None
 
     def log(
-        self, episode: int, capture_rate: float, stats: dict[str, torch.Tensor], metrics: Path
+        self,
+        episode: int,
+        episodes: dict[str, float],
+        rates: dict[str, float],
+        stats: dict[str, torch.Tensor],
     ) -> None:
+        """``episodes``: means over the episodes since the last log (:class:`_Window`);
+        ``rates``: per second; ``stats``: the last update round's losses."""
         if self.writer is None:
             from torch.utils.tensorboard import SummaryWriter
 
             self.writer = SummaryWriter(str(self.path), purge_step=self.purge_step or None)
         w = self.writer
-        w.add_scalar("episode/capture_rate_recent", capture_rate, episode)
+        for k, v in episodes.items():
+            if np.isfinite(v):
+                w.add_scalar(f"episode/{k}", v, episode)
+        for k, v in rates.items():
+            w.add_scalar(f"speed/{k}", v, episode)
         for k, v in stats.items():
             w.add_scalar(f"loss/{k}", float(v.mean()), episode)
 
