@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import tomllib
 from pathlib import Path
 
 import pytest
+import tomllib
 
 from pursuit.cli import build_parser, main
 from pursuit.config.run import load_run
@@ -186,16 +186,18 @@ def test_an_algorithm_where_a_run_folder_is_expected(capsys) -> None:
 
 
 # ------------------------------------------------------------------------- --set spelling
-def test_evaluate_accepts_both_scenario_spellings_and_a_preset(capsys) -> None:
+def test_evaluate_accepts_both_scenario_spellings_and_a_preset(tmp_path: Path, capsys) -> None:
     base = ["evaluate", "--pursuers-from", "greedy", "--evaders-from", "flee", "--episodes", "8"]
     base += ["--no-progress", "--json"]
     outs = []
     for i, sets in enumerate(
         (["num_pursuers=2"], ["scenario.num_pursuers=2"], ["scenario=exp3"], ["sensor_rays=3"])
     ):
-        argv = [*base, f"/tmp/pursuit-test-{i}.json", *sum((["--set", s] for s in sets), [])]
+        argv = [*base, str(tmp_path / f"{i}.json")]
+        for item in sets:
+            argv += ["--set", item]
         assert main(argv) == 0, capsys.readouterr().err
-        outs.append(json.loads(Path(f"/tmp/pursuit-test-{i}.json").read_text()))
+        outs.append(json.loads((tmp_path / f"{i}.json").read_text()))
     assert outs[0] == outs[1]  # one meaning for both spellings
     assert outs[2] != outs[3]
 

@@ -87,8 +87,9 @@ def plot_trajectories(
 
     The arena; obstacles (gray discs at their final place, a faint path if they moved);
     each agent's path in its own colour (warm hues for pursuers, cool for evaders), hollow
-    circles at the starts, filled markers at the ends (pursuers ●, evaders ★); the pursuers' attack ranges at the end (dashed); an ×
-    where each pursuer first got within attack range, labelled with the step. Units km.
+    circles at the starts, filled markers at the ends (pursuers ●, evaders ★); the
+    pursuers' attack ranges at the end (dashed); an × where each pursuer first got within
+    attack range, labelled with the step. Units km.
     ``config`` defaults to the one recorded in ``traj``.
     """
     config = _config_of(traj, config)
