@@ -14,6 +14,8 @@ $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q -e '.[dev]'
+	@echo "compiling the environment kernels once (about a minute) ..."
+	$(BIN)/python -c "import numpy as np, pursuit; e = pursuit.make_vec_env(num_envs=2); e.reset(); e.step(np.zeros((2, e.num_agents, 2)))"
 	touch $(STAMP)
 
 install: $(STAMP)  ## create .venv with the package and its test dependencies

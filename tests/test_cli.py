@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import tomllib
 from pathlib import Path
 
 import pytest
-import tomllib
 
 from pursuit.cli import build_parser, main
 from pursuit.config.run import load_run

@@ -47,7 +47,7 @@ class _Help(argparse.RawDescriptionHelpFormatter):
 
 def _sub(sub: Any, name: str, line: str, details: str = "") -> argparse.ArgumentParser:
     """A subcommand with its one-line description (shown in ``pursuit --help`` too)."""
-    return sub.add_parser(  # type: ignore[no-any-return]
+    return sub.add_parser(
         name,
         help=line,
         description=line[0].upper() + line[1:] + "." + (f"\n\n{details}" if details else ""),

@@ -178,3 +178,32 @@ def test_termination_on_capture() -> None:
     assert np.linalg.norm(rel, axis=1).min() <= env.config.pursuer.attack_range
     frame = env.render()
     assert frame is not None and frame.dtype == np.uint8
+
+
+@pytest.mark.parametrize("overrides", [{}, {"num_pursuers": 2, "num_evaders": 2}])
+def test_every_agent_shares_one_observation_space_holding_both_teams(overrides: dict) -> None:
+    """SuperSuit stacks agents and needs one space; it must hold every team's observations
+    (the evaders are faster: their velocity bound is the wider one)."""
+    env = parallel_env("paper", **overrides)
+    spaces = [env.observation_space(a) for a in env.possible_agents]
+    assert all(s == spaces[0] for s in spaces)
+    cfg, vec = env.config, env._vec
+    assert spaces[0].high[0] == max(cfg.pursuer.max_speed, cfg.evader.max_speed)
+    obs, _ = env.reset(seed=0)
+    for _ in range(30):
+        assert all(spaces[0].contains(o) for o in obs.values())
+        obs, *_ = env.step({a: env.action_space(a).sample() for a in env.agents})
+    assert vec.observation_spaces["pursuer"].shape == vec.observation_spaces["evader"].shape
+
+
+def test_supersuit_vector_env_pipeline() -> None:
+    ss = pytest.importorskip("supersuit", reason="supersuit is in the test extra")
+    vec = ss.pettingzoo_env_to_vec_env_v1(parallel_env("paper"))
+    obs, infos = vec.reset(seed=0)
+    assert obs.shape == (4, 15) and obs.dtype == np.float32
+    for _ in range(60):  # past the episode's end (T = 50): SuperSuit resets it
+        obs, rew, _term, _trunc, _infos = vec.step(np.zeros((4, 2), np.float32))
+    assert obs.shape == (4, 15) and rew.shape == (4,)
+    stacked = ss.concat_vec_envs_v1(vec, 2, num_cpus=0, base_class="gymnasium")
+    obs, _ = stacked.reset(seed=0)
+    assert obs.shape == (8, 15)

@@ -55,7 +55,7 @@ def test_a_second_writer_is_refused_and_a_killed_lock_never_blocks(
     first.wait()
     assert _holds_lock(run_dir, first.pid)  # the file stays; the kernel dropped the flock
     target = manifest(newest(run_dir))["meta"]["episodes"] + 20
-    rc, out, err = children.run(pursuit_cmd(train_argv(run_dir, episodes=target, resume="yes")))
+    rc, _out, err = children.run(pursuit_cmd(train_argv(run_dir, episodes=target, resume="yes")))
     assert rc == 0, err
     episodes = _episodes(run_dir)
     assert episodes == list(range(len(episodes))) and len(episodes) >= target  # one writer

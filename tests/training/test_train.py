@@ -164,3 +164,37 @@ def test_buffer_estimate_matches_allocation() -> None:
     buf = ReplayBuffer(10_000, shapes, 4)
     est = ReplayBuffer.estimate_bytes(10_000, shapes, 4)
     assert abs(est - buf.nbytes) / buf.nbytes < 0.10
+
+
+def test_tensorboard_has_returns_captures_collisions_and_speed(tmp_path: Path) -> None:
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    train(_run(), tmp_path / "tb", progress=False)
+    acc = EventAccumulator(str(tmp_path / "tb" / "tb"))
+    acc.Reload()
+    tags = set(acc.Tags()["scalars"])
+    for tag in (
+        "episode/return_pursuers",
+        "episode/return_evaders",
+        "episode/success_rate",
+        "episode/first_capture_step",
+        "episode/capture_events",
+        "episode/collision_rate_pursuers",
+        "episode/collision_rate_evaders",
+        "speed/updates_per_s",
+        "speed/env_steps_per_s",
+    ):
+        assert tag in tags, sorted(tags)
+    assert any(t.startswith("loss/") for t in tags)
+    metrics = np.genfromtxt(tmp_path / "tb" / "metrics.csv", delimiter=",", names=True)
+    first = acc.Scalars("episode/return_pursuers")[0]  # the first 10 episodes' mean
+    assert first.step == 10
+    assert first.value == pytest.approx(metrics["return_pursuers"][:10].mean(), rel=1e-5)
+
+
+def test_trainer_records_timing_in_the_run_folder(tmp_path: Path) -> None:
+    from pursuit.training.runs import RunPaths, run_seconds
+
+    train(_run(episodes=20), tmp_path / "t", progress=False)
+    wall, cpu = run_seconds(tmp_path / "t")
+    assert wall > 0 and cpu > 0 and RunPaths(tmp_path / "t").timing.is_file()

@@ -46,7 +46,7 @@ _GYM_RESET = (
 )
 
 
-class TeamObs(dict):  # type: ignore[type-arg]
+class TeamObs(dict[str, np.ndarray]):
     """Observations of every team: ``{"pursuer": (E, P, D), "evader": (E, V, D)}`` float32.
 
     A dict that refuses plain iteration (``obs, info = env.reset()`` would silently unpack
@@ -91,8 +91,8 @@ class StepOut:
     - ``done`` (property): ``terminated | truncated``.
     """
 
-    obs: dict[str, np.ndarray]
-    next_obs: dict[str, np.ndarray]
+    obs: TeamObs
+    next_obs: TeamObs
     reward: np.ndarray
     terminated: np.ndarray
     truncated: np.ndarray

@@ -482,8 +482,8 @@ class _TensorBoard:
                 w.add_scalar(f"episode/{k}", v, episode)
         for k, v in rates.items():
             w.add_scalar(f"speed/{k}", v, episode)
-        for k, v in stats.items():
-            w.add_scalar(f"loss/{k}", float(v.mean()), episode)
+        for k, loss in stats.items():
+            w.add_scalar(f"loss/{k}", float(loss.mean()), episode)
 
     def close(self) -> None:
         if self.writer is not None:
