@@ -1,4 +1,4 @@
-"""Episodes: truncation with auto-reset, the terminate options, and SPEC §5's metrics on a
+"""Episodes: truncation with auto-reset, the terminate options, and docs/spec.md §5's metrics on a
 scripted, hand-checkable game.
 
 The script: 1 pursuer at (0, 0) pushing +x at full force (a = 0.3 km/s², v_max = 1), a still

@@ -1,4 +1,4 @@
-"""Kernel units against closed forms and hand-computed values (SPEC §1–§3)."""
+"""Kernel units against closed forms and hand-computed values (docs/spec.md §1–§3)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Spawning (SPEC §1): where obstacles and agents start, fixed starts, impossible geometry."""
+"""Spawning (docs/spec.md §1): where obstacles and agents start, fixed starts, impossible geometry."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from pursuit.env.vector import make_vec_env
 
 
 def check_spawn_rules(cfg, s, envs) -> None:
-    """Assert SPEC §1's spawn rules on the given envs of state ``s``."""
+    """Assert docs/spec.md §1's spawn rules on the given envs of state ``s``."""
     n_p, h = cfg.num_pursuers, cfg.half
     lo, hi = cfg.obstacle_radius
     for e in envs:

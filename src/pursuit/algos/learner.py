@@ -39,7 +39,7 @@ def seed63(ss: np.random.SeedSequence) -> int:
 
 def obs_scale(cfg: ScenarioConfig, team: str, enabled: bool = True) -> np.ndarray:
     """(D,) multipliers bringing an observation to O(1): velocities / v_max, positions and
-    relative positions / arena half-size, readings / L (SPEC §2)."""
+    relative positions / arena half-size, readings / L (docs/spec.md §2)."""
     dim = cfg.pursuer_obs_dim if team == "pursuer" else cfg.evader_obs_dim
     if not enabled:
         return np.ones(dim, np.float32)

@@ -1,4 +1,4 @@
-"""Learner, training and run configuration (SPEC §4, Table 2), frozen and validated.
+"""Learner, training and run configuration (docs/spec.md §4, Table 2), frozen and validated.
 
 A run is one scenario, one player per team (a learner or a scripted policy), the learner
 hyper-parameters shared by both teams, and the training schedule. ``RunConfig`` loads from
@@ -51,7 +51,7 @@ ALGO_SPECS: Mapping[str, AlgoSpec] = {
 
 @dataclass(frozen=True)
 class LearnerConfig:
-    """Hyper-parameters of every learned team (Table 2 and SPEC §4)."""
+    """Hyper-parameters of every learned team (Table 2 and docs/spec.md §4)."""
 
     hidden: tuple[int, ...] = spec(
         (64, 64), Bound(1, 4096), "hidden layer widths, actor and critic"
@@ -86,7 +86,7 @@ class LearnerConfig:
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """The schedule: SPEC §4's openai/maddpg cadence by default."""
+    """The schedule: docs/spec.md §4's openai/maddpg cadence by default."""
 
     episodes: int = spec(50_000, Bound(1, 10**9), "episodes to train")
     num_envs: int = spec(50, Bound(1, 65_536), "parallel envs (speed, not the schedule)")

@@ -1,4 +1,4 @@
-"""The world's schema (SPEC §1–§3 of docs/spec.md): scenario, teams, rewards; TOML presets.
+"""The world's schema (docs/spec.md §1–§3): scenario, teams, rewards; TOML presets.
 
 Defaults are docs/spec.md's (which settles what the paper leaves open). Derived values are
 properties, never stored twice.
@@ -45,7 +45,7 @@ def _evader_default() -> TeamConfig:
 
 @dataclass(frozen=True)
 class RewardConfig:
-    """Eq 24 weights (SPEC §3): β1 per km of distance, β2 capture, β3 safety."""
+    """Eq 24 weights (docs/spec.md §3): β1 per km of distance, β2 capture, β3 safety."""
 
     beta1: float = spec(-0.1, None, "distance weight, per km (negative for pursuers)")
     beta2: float = spec(10.0, None, "capture weight")
@@ -57,7 +57,7 @@ Vec2 = tuple[float, float]
 
 @dataclass(frozen=True)
 class ScenarioConfig:
-    """The world of SPEC §1–§3. Coordinates in km, centred on the origin."""
+    """The world of docs/spec.md §1–§3. Coordinates in km, centred on the origin."""
 
     num_pursuers: int = spec(3, Bound(1, 64), "pursuers")
     num_evaders: int = spec(1, Bound(1, 64), "evaders")

@@ -1,6 +1,6 @@
-"""A slow, obvious, per-agent version of one game's step (SPEC §1–§3): the tests' oracle.
+"""A slow, obvious, per-agent version of one game's step (docs/spec.md §1–§3): the tests' oracle.
 
-Written from SPEC.md, not from the kernels: plain Python floats and :mod:`math`, one agent,
+Written from docs/spec.md, not from the kernels: plain Python floats and :mod:`math`, one agent,
 one ray, one obstacle at a time, so that each line reads like the sentence of the spec it
 implements. It advances ONE game from a given state; spawning, auto-reset and the optional
 observation / actuator noise are random and not part of it (the tests compare the step
@@ -96,7 +96,7 @@ def limit_norm(x: float, y: float, limit: float) -> Vec:
 
 
 def inside_obstacle(p: Vec, obstacles: list[tuple[float, float, float]]) -> bool:
-    """SPEC §1: an agent inside an obstacle (distance to the centre < radius) has collided."""
+    """docs/spec.md §1: an agent inside an obstacle (distance to the centre < radius) has collided."""
     return any(distance(p, (cx, cy)) < r for cx, cy, r in obstacles)
 
 
@@ -104,7 +104,7 @@ def inside_obstacle(p: Vec, obstacles: list[tuple[float, float, float]]) -> bool
 def move_agent(
     cfg: ScenarioConfig, i: int, p: Vec, v: Vec, heading: float, force: Vec
 ) -> tuple[Vec, Vec, float]:
-    """SPEC §1 dynamics of agent i for one step: returns the new (p, v, heading)."""
+    """docs/spec.md §1 dynamics of agent i for one step: returns the new (p, v, heading)."""
     team = team_of(cfg, i)
     mass = 1.0
     f_max = mass * team.max_accel
@@ -191,7 +191,7 @@ def ray_to_walls(p: Vec, u: Vec, half: float) -> float:
 
 
 def readings(cfg: ScenarioConfig, i: int, p: Vec, heading: float, obstacles: list) -> list[float]:
-    """SPEC §2: per ray, the distance to the first obstacle boundary it hits, L if none
+    """docs/spec.md §2: per ray, the distance to the first obstacle boundary it hits, L if none
     within L; every ray reads 0 while the agent is inside an obstacle."""
     sense = team_of(cfg, i).detect_range
     if inside_obstacle(p, obstacles):
@@ -257,7 +257,7 @@ def events(cfg: ScenarioConfig, pos: list[Vec], obstacles: list) -> RefEvents:
 
 
 def rewards(cfg: ScenarioConfig, ev: RefEvents) -> list[float]:
-    """Eq 21–24 with SPEC §3's team credit and the evader's inverted weights."""
+    """Eq 21–24 with docs/spec.md §3's team credit and the evader's inverted weights."""
     b1, b2, b3 = cfg.reward.beta1, cfg.reward.beta2, cfg.reward.beta3
     out = []
     for i in range(cfg.num_agents):

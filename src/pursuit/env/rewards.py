@@ -1,4 +1,4 @@
-"""Events (capture, collision, unsafe proximity) and the rewards of Eq 21–24 (SPEC §3)."""
+"""Events (capture, collision, unsafe proximity) and the rewards of Eq 21–24 (docs/spec.md §3)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Placing obstacles and agents at reset: bounded rejection sampling (SPEC §1)."""
+"""Placing obstacles and agents at reset: bounded rejection sampling (docs/spec.md §1)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The experiment grid of SPEC §6 and the scales it runs at."""
+"""The experiment grid of docs/spec.md §6 and the scales it runs at."""
 
 from __future__ import annotations
 
@@ -53,7 +53,7 @@ SCALE_SPECS: dict[str, ScaleSpec] = {
         0.2,
         500,
     ),
-    # The paper: 50,000 episodes; the tables average the last 10,000 (SPEC §5).
+    # The paper: 50,000 episodes; the tables average the last 10,000 (docs/spec.md §5).
     "paper": ScaleSpec(
         {
             "episodes": 50_000,
