@@ -199,7 +199,7 @@ def test_every_agent_shares_one_observation_space_holding_both_teams(overrides: 
 def test_supersuit_vector_env_pipeline() -> None:
     ss = pytest.importorskip("supersuit", reason="supersuit is in the test extra")
     vec = ss.pettingzoo_env_to_vec_env_v1(parallel_env("paper"))
-    obs, infos = vec.reset(seed=0)
+    obs, _infos = vec.reset(seed=0)
     assert obs.shape == (4, 15) and obs.dtype == np.float32
     for _ in range(60):  # past the episode's end (T = 50): SuperSuit resets it
         obs, rew, _term, _trunc, _infos = vec.step(np.zeros((4, 2), np.float32))

@@ -1,4 +1,4 @@
-"""Spawning (docs/spec.md §1): where obstacles and agents start, fixed starts, impossible geometry."""
+"""Spawning (docs/spec.md §1): where obstacles and agents start, fixed starts, bad geometry."""
 
 from __future__ import annotations
 

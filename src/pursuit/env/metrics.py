@@ -1,4 +1,4 @@
-"""Per-episode metrics of docs/spec.md §5, computed from a batched step's end-of-episode accumulators."""
+"""Per-episode metrics (docs/spec.md §5) from a batched step's end-of-episode accumulators."""
 
 from __future__ import annotations
 

@@ -96,7 +96,7 @@ def limit_norm(x: float, y: float, limit: float) -> Vec:
 
 
 def inside_obstacle(p: Vec, obstacles: list[tuple[float, float, float]]) -> bool:
-    """docs/spec.md §1: an agent inside an obstacle (distance to the centre < radius) has collided."""
+    """docs/spec.md §1: an agent inside an obstacle (closer to its centre than r) has collided."""
     return any(distance(p, (cx, cy)) < r for cx, cy, r in obstacles)
 
 
