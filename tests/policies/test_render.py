@@ -190,3 +190,28 @@ def test_render_players_and_a_recorded_trajectory(tmp_path: Path) -> None:
     assert set(again) == {"figure"} and again["figure"].name == "trajectory-0.png"
     with pytest.raises(UsageError, match="no such file"):
         render_trajectory(tmp_path / "none.npz", tmp_path / "c")
+
+
+def test_agents_have_distinct_colours_and_the_legend_shows_the_markers(traj: Trajectory) -> None:
+    from matplotlib.colors import rgb_to_hsv, to_rgb
+
+    from pursuit.policies.draw import _colors
+
+    colors = [to_rgb(c) for c in _colors(3, 2)]
+    hues = sorted(float(rgb_to_hsv(c)[0]) for c in colors)
+    gaps = [b - a for a, b in zip(hues, hues[1:])]
+    assert len(set(colors)) == 5 and min(gaps) > 0.04, hues  # hues, not shades of one
+    labels = [t.get_text() for t in plot_trajectories(traj).axes[0].get_legend().get_texts()]
+    assert {"start", "end (pursuer)", "end (evader)"} <= set(labels)
+
+
+def test_the_animation_title_fits_its_frame() -> None:
+    from pursuit.policies.draw import _animation_axes
+
+    t = _traj()
+    t.info.update(pursuers="a2maddpg@p-a2maddpg_e-maddpg_s0", evaders="maddpg@p-a2maddpg_e-ma")
+    fig, ax = _animation_axes(t)
+    fig.canvas.draw()
+    box, frame = ax.title.get_window_extent(), fig.bbox
+    assert box.x0 >= 0 and box.x1 <= frame.width and box.y1 <= frame.height, (box, frame)
+    assert not box.overlaps(ax.get_window_extent())  # above the arena, not on it

@@ -132,3 +132,26 @@ def test_oracle_fleeing_beats_standing_still() -> None:
     flee, still = _play("greedy", "flee"), _play("greedy", "still")
     assert flee["capture_events"].mean() < 0.5 * still["capture_events"].mean()
     assert flee["success"].mean() < still["success"].mean()
+
+
+def test_the_evaluation_bar_moves_every_step(monkeypatch) -> None:
+    """All episodes of a batch end together at T; the bar still advances step by step."""
+    import tqdm.auto
+
+    from pursuit.policies.evaluate import play
+
+    updates: list[float] = []
+
+    class Bar:
+        def __init__(self, *a, **kw) -> None: ...
+        def update(self, n: float) -> None:
+            updates.append(n)
+
+        def close(self) -> None: ...
+
+    monkeypatch.setattr(tqdm.auto, "tqdm", Bar)
+    cfg = load_scenario("paper", max_steps=10)
+    pol = make_scripted("still", "pursuer", cfg), make_scripted("still", "evader", cfg)
+    play(*pol, cfg, episodes=6, seed=0, chunk=4, progress=True)
+    assert len(updates) >= 20 and sum(updates) == pytest.approx(6)
+    assert max(updates) < 1  # never a jump of whole batches

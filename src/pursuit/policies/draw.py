@@ -259,6 +259,15 @@ def _check_animation_path(path: Path) -> None:
         )
 
 
+def _animation_axes(traj: Trajectory) -> tuple[Figure, Axes]:
+    """The animation's 384-pixel figure, its title wrapped to fit and given room."""
+    fig, ax = _new_axes(4.8, 4.8, 80, True)
+    title = textwrap.fill(_default_title(traj), width=GIF_TITLE_CHARS)
+    fig.subplots_adjust(top=0.96 - 0.04 * (title.count("\n") + 1))  # room for every line
+    ax.set_title(title, fontsize=8)
+    return fig, ax
+
+
 def animate(
     traj: Trajectory,
     config: ScenarioConfig | None,
@@ -277,10 +286,7 @@ def animate(
     _check_animation_path(path)
     config = _config_of(traj, config)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig, ax = _new_axes(4.8, 4.8, 80, True)
-    title = textwrap.fill(_default_title(traj), width=GIF_TITLE_CHARS)
-    fig.subplots_adjust(top=0.96 - 0.04 * (title.count("\n") + 1))  # room for every line
-    ax.set_title(title, fontsize=8)
+    fig, ax = _animation_axes(traj)
     gif = path.suffix.lower() == ".gif"
     scene = _Scene(ax, config, trails=True, blit=gif)
     steps = tqdm(

@@ -46,22 +46,28 @@ def play(
 
     parts: list[dict[str, np.ndarray]] = []
     bar = tqdm(total=episodes, unit="ep", disable=not progress, desc="evaluate")
+    shown = 0.0
     for first in range(0, episodes, chunk):
         n = min(chunk, episodes - first)
         env = VecEnv(scenario, num_envs=n, seed=seed)
         env.state = env.state._replace(rng=env_keys(seed, n, first=first))
         obs = env.reset()
         got: dict[int, dict[str, Any]] = {}
+        finished = np.zeros(n, np.bool_)
         while len(got) < n:
             out = env.step(joint_action(pursuers, evaders, obs))
             if out.done.any():
                 m = episode_metrics(out, scenario.num_pursuers)
-                before = len(got)
                 for k, e in enumerate(m["env"]):
                     if int(e) not in got:  # only each env's first episode
                         got[int(e)] = {c: m[c][k] for c in EPISODE_COLUMNS}
-                bar.update(len(got) - before)  # per finished episode
+                        finished[int(e)] = True
             obs = out.obs
+            # The bar moves every step: finished episodes count 1, running ones t / T (all
+            # episodes of a batch often end at the same step, T).
+            now = first + len(got) + float(env.state.t[~finished].sum()) / scenario.max_steps
+            bar.update(now - shown)
+            shown = now
         parts.append({c: np.array([got[e][c] for e in range(n)]) for c in EPISODE_COLUMNS})
     bar.close()
     return {c: np.concatenate([p[c] for p in parts]) for c in EPISODE_COLUMNS}
