@@ -95,8 +95,8 @@ def test_an_empty_kernel_cache_is_announced_once(tmp_path, monkeypatch, capsys) 
 def test_the_first_use_of_uncompiled_kernels_says_so_once(tmp_path) -> None:
     """An empty numba cache (a fresh install): one line on stderr; a warm one: silence."""
     code = (
-        "import pursuit; e = pursuit.make_vec_env(); e.reset(); e.reset(); "
-        "pursuit.make_vec_env().reset()"
+        "import numpy as np, pursuit; e = pursuit.make_vec_env(); e.reset(); e.reset(); "
+        "e.step(np.zeros((1, 4, 2))); pursuit.make_vec_env().reset()"
     )
     env = {"PURSUIT_NUMBA_CACHE": str(tmp_path), "PATH": "/usr/bin:/bin"}
     runs = [

@@ -79,3 +79,38 @@ def test_paired_evaluation_uses_identical_starts(monkeypatch) -> None:
     np.testing.assert_array_equal(starts[0], starts[2])
     np.testing.assert_array_equal(starts[1], starts[3])
     assert not np.array_equal(starts[0][:10], starts[1][:10])  # chunks continue the episode index
+
+
+def test_one_overall_bar_over_training_runs_then_evaluations(tmp_path: Path, monkeypatch) -> None:
+    """reproduce adds every training run and every evaluation to one bar (the demo's, here)."""
+    from pursuit.experiments import reproduce as rep
+    from pursuit.experiments.sweep import SweepResult
+
+    def sweep(specs, runs_dir, progress=None, **kw):
+        for s in specs:
+            progress({"name": s.name, "status": "done"})
+        return SweepResult()
+
+    def evaluate_runs(out, exps, seeds, scale, log, tick=None):
+        for _ in range(rep.evaluations(exps, seeds)):
+            tick()
+
+    monkeypatch.setattr(rep, "run_sweep", sweep)
+    monkeypatch.setattr(rep, "evaluate_runs", evaluate_runs)
+    monkeypatch.setattr("pursuit.experiments.report.build_report", lambda out: out / "report.md")
+
+    class Bar:
+        total, n, disable = 5, 0, False
+
+        def update(self, k: int) -> None:
+            self.n += k
+
+        def refresh(self) -> None: ...
+
+        def write(self, text: str) -> None: ...
+
+    bar = Bar()
+    reproduce(["all"], scale="smoke", seeds=2, out=tmp_path, progress=bar)
+    runs, evals = 5 * 2, 3 * 3 * 2  # 5 (pursuers, evaders) pairs; exp3-5 over 3 pairs each
+    assert rep.evaluations(rep.EXPERIMENTS, [0, 1]) == evals
+    assert bar.total == 5 + runs + evals and bar.n == runs + evals

@@ -40,7 +40,8 @@ def announce_compile() -> None:
     if _announced:
         return
     _announced = True
-    if not any(Path(CACHE_DIR).glob("*/core._step_loop-*.nbi")):
+    cached = [any(Path(CACHE_DIR).glob(f"*/core.{k}-*.nbi")) for k in ("_reset_loop", "_step_loop")]
+    if not all(cached):
         import sys
 
         print(COMPILE_NOTE, file=sys.stderr, flush=True)

@@ -66,7 +66,7 @@ class TeamObs(dict[str, np.ndarray]):
         return "TeamObs(" + ", ".join(f"{k}={describe(v)}" for k, v in self.items()) + ")"
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(eq=False, slots=True)  # not frozen: frozen fields cost ~1.5 µs a step
 class StepOut:
     """What one batched step returns: E envs, N agents (P pursuers first, then V evaders).
 
