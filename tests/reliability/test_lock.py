@@ -100,3 +100,24 @@ def test_a_reproduction_folder_has_one_writer(tmp_path: Path, capsys) -> None:
     assert f"{out}: this reproduction folder is being written" in err
     assert f"PID {os.getpid()}" in err
     assert not (out / "runs").exists()
+
+
+def test_a_holder_on_its_way_out_is_told_from_a_live_one() -> None:
+    """A killed writer keeps its lock until its exit finishes (a SIGKILL lands after an
+    fsync returns): the next writer waits for such a holder, and only for such a one."""
+    import subprocess
+    import sys
+
+    from pursuit.training.runs import _exiting
+
+    assert not _exiting(os.getpid())
+    kid = subprocess.Popen([sys.executable, "-c", "pass"])
+    wait_for(lambda: _exiting(kid.pid), 30, "the child to become a zombie")  # not reaped yet
+    kid.wait()
+    assert _exiting(kid.pid)  # gone
+    sleeper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        assert not _exiting(sleeper.pid)
+    finally:
+        sleeper.kill()
+        sleeper.wait()

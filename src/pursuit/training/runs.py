@@ -95,6 +95,30 @@ class RunPaths:
         return self.root / LOCK
 
 
+#: Seconds a new writer waits for a killed holder whose exit is still under way.
+EXIT_GRACE_S = 10.0
+
+
+def _exiting(pid: int) -> bool:
+    """Whether process ``pid`` is gone or on its way out: a zombie, or a SIGKILL pending
+    (a process killed inside an fsync keeps its locks until the call returns)."""
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return True
+        except OSError:
+            return False
+        return False
+    fields = dict(line.split(":", 1) for line in status.splitlines() if ":" in line)
+    if fields.get("State", "").strip().startswith(("Z", "X")):
+        return True
+    sigkill = 1 << (9 - 1)
+    return any(int(fields.get(k, "0").strip() or "0", 16) & sigkill for k in ("SigPnd", "ShdPnd"))
+
+
 def resume_command(run_dir: Path | str) -> str:
     """The exact command that continues the run in ``run_dir``."""
     return f"pursuit train --run-dir {shlex.quote(str(run_dir))} --resume"
@@ -115,20 +139,29 @@ class FolderLock:
         self._fh: Any = None
 
     def acquire(self) -> FolderLock:
-        """Create the folder if needed and take the lock, or raise UsageError at once."""
+        """Create the folder if needed and take the lock, or raise UsageError at once.
+
+        A holder that is already exiting (killed, its kernel-side teardown pending) is
+        waited for up to :data:`EXIT_GRACE_S`; a live holder is refused at once.
+        """
         self.folder.mkdir(parents=True, exist_ok=True)
         fh = open(self.path, "a+")  # noqa: SIM115 (held until release())
-        try:
-            fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            fh.seek(0)
-            pid = fh.read().strip() or "unknown"
-            fh.close()
-            raise UsageError(
-                f"{self.folder}: this {self.what} is being written by another pursuit process "
-                f"(PID {pid}); wait for it to finish or stop it (a stopped run resumes with "
-                "--resume)"
-            ) from None
+        deadline = time.monotonic() + EXIT_GRACE_S
+        while True:
+            try:
+                fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except BlockingIOError:
+                fh.seek(0)
+                pid = fh.read().strip() or "unknown"
+                if not (pid.isdigit() and _exiting(int(pid))) or time.monotonic() > deadline:
+                    fh.close()
+                    raise UsageError(
+                        f"{self.folder}: this {self.what} is being written by another pursuit "
+                        f"process (PID {pid}); wait for it to finish or stop it (a stopped "
+                        "run resumes with --resume)"
+                    ) from None
+                time.sleep(0.05)
         fh.seek(0)
         fh.truncate()
         fh.write(f"{os.getpid()}\n")
