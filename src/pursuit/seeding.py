@@ -56,5 +56,6 @@ def learner_seeds(seed: int) -> LearnerSeeds:
 
 
 def eval_rng(seed: int) -> np.random.Generator:
-    """The generator of an evaluation's scripted players."""
+    """The generator the scripted players of one evaluation share (``random`` draws from it,
+    pursuers before evaders each step): a fresh one per evaluation reproduces it exactly."""
     return np.random.default_rng(np.random.SeedSequence(int(seed)).spawn(1)[0])

@@ -244,7 +244,7 @@ def test_only_the_evaluated_side_is_perturbed(family, level, variant, side) -> N
         side, family, level, CFG, rng, gen, WhiteBox(pol, side) if attack else None, variant
     )
     out = pert(players["pursuer"], players["evader"], obs)
-    for t in obs:  # the true observations are untouched
+    for t in obs.keys():  # the true observations are untouched
         np.testing.assert_array_equal(obs[t], truth[t])
     np.testing.assert_array_equal(players[other].seen[-1], truth[other])  # it sees the truth
     if not attack:

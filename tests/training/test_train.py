@@ -63,7 +63,7 @@ def test_resume_mid_episode_equals_straight_run(tmp_path: Path) -> None:
         t.update(t.updates_due(before))
     assert t.env.state.t[0] not in (0, 50) and t.c.updates > 0
     t.save()
-    t.metrics.close()
+    t.close()  # the metrics file and the run folder's lock
     resumed = train(_run(), tmp_path / "m", resume=True, progress=False)
     assert _final_hash(straight) == _final_hash(resumed)
     assert (tmp_path / "s/metrics.csv").read_bytes() == (tmp_path / "m/metrics.csv").read_bytes()
@@ -213,3 +213,37 @@ def test_a_termination_is_stored_as_one(tmp_path: Path) -> None:
     term = np.concatenate([o.terminated for o in outs])
     assert 0 < term.sum() < len(term)  # greedy pursuers catch still evaders, not at once
     np.testing.assert_array_equal(t.buffer.data["term"][: t.buffer.size], term)
+
+
+def test_tensorboard_has_returns_captures_collisions_and_speed(tmp_path: Path) -> None:
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    train(_run(), tmp_path / "tb", progress=False)
+    acc = EventAccumulator(str(tmp_path / "tb" / "tb"))
+    acc.Reload()
+    tags = set(acc.Tags()["scalars"])
+    for tag in (
+        "episode/return_pursuers",
+        "episode/return_evaders",
+        "episode/success_rate",
+        "episode/first_capture_step",
+        "episode/capture_events",
+        "episode/collision_rate_pursuers",
+        "episode/collision_rate_evaders",
+        "speed/updates_per_s",
+        "speed/env_steps_per_s",
+    ):
+        assert tag in tags, sorted(tags)
+    assert any(t.startswith("loss/") for t in tags)
+    metrics = np.genfromtxt(tmp_path / "tb" / "metrics.csv", delimiter=",", names=True)
+    first = acc.Scalars("episode/return_pursuers")[0]  # the first 10 episodes' mean
+    assert first.step == 10
+    assert first.value == pytest.approx(metrics["return_pursuers"][:10].mean(), rel=1e-5)
+
+
+def test_trainer_records_timing_in_the_run_folder(tmp_path: Path) -> None:
+    from pursuit.training.runs import RunPaths, run_seconds
+
+    train(_run(episodes=20), tmp_path / "t", progress=False)
+    wall, cpu = run_seconds(tmp_path / "t")
+    assert wall > 0 and cpu > 0 and RunPaths(tmp_path / "t").timing.is_file()

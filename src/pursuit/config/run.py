@@ -74,7 +74,7 @@ class LearnerConfig:
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """The schedule: SPEC §4's openai/maddpg cadence by default."""
+    """The schedule: docs/spec.md §4's openai/maddpg cadence by default."""
 
     episodes: int = spec(50_000, Bound(1, 10**9), "episodes to train")
     num_envs: int = spec(50, Bound(1, 65_536), "parallel envs (speed, not the schedule)")

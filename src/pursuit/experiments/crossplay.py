@@ -63,7 +63,8 @@ def evaluate_crossplay(
     """
     from tqdm.auto import tqdm
 
-    from pursuit.policies.evaluate import eval_rng, play, wilson_ci
+    from pursuit.policies.evaluate import play, wilson_ci
+    from pursuit.seeding import eval_rng
 
     if not isinstance(episodes, int) or episodes < 1:
         raise UsageError(f"--episodes: {episodes!r} out of range; allowed [1, inf)")

@@ -175,7 +175,8 @@ def evaluate_one(
     seed: int,
 ) -> dict[str, float]:
     """:data:`METRICS` of ``victim`` vs ``opponent`` under one (family, variant, level)."""
-    from pursuit.policies.evaluate import eval_rng, play
+    from pursuit.policies.evaluate import play
+    from pursuit.seeding import eval_rng
 
     family, variant, level = task
     world = shifted(base, variant, level) if family == "shift" else base

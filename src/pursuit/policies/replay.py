@@ -26,14 +26,11 @@ from matplotlib import colormaps
 from matplotlib.colors import to_hex
 from tqdm.auto import tqdm
 
-from pursuit.config import ScenarioConfig, load_scenario
-from pursuit.env import core
+from pursuit.config import ScenarioConfig
 from pursuit.env.params import make_params
-from pursuit.env.rng import env_keys
-from pursuit.env.vector import VecEnv
 from pursuit.errors import UsageError
 from pursuit.policies.draw import _OBSTACLE, _colors, _default_title
-from pursuit.policies.rollout import Trajectory, _label, rollout
+from pursuit.policies.rollout import Trajectory, rollout
 
 __all__ = [
     "MAX_EPISODES",
@@ -223,22 +220,6 @@ def read_replay(path: str | Path) -> dict[str, Any]:
 
 
 # --------------------------------------------------------------------------- recording
-class _PairedStart(VecEnv):
-    """One game whose ``reset(seed)`` starts where :func:`pursuit.policies.evaluate.play`'s
-    episode ``start`` starts under the same seed (env index ``start``'s random stream)."""
-
-    def __init__(self, config: ScenarioConfig, start: int) -> None:
-        super().__init__(config, num_envs=1, seed=0)
-        self.start = start
-
-    def reset(self, seed: int | None = None) -> dict[str, np.ndarray]:
-        if seed is not None:
-            self._seed = int(seed)
-        self.state = self.state._replace(rng=env_keys(self._seed, 1, first=self.start))
-        self.state, self.obs = core.reset(self.params, self.state)
-        return self.obs
-
-
 def record_episodes(
     pursuers: str | Path,
     evaders: str | Path,
@@ -251,26 +232,20 @@ def record_episodes(
     """Episodes 0 … ``episodes``-1 of two players (scripted names or run folders), from the
     same starts as ``evaluate`` with this seed: deterministic players replay its episodes.
 
-    The scenario defaults to the training scenario of a run folder, else ``paper``.
+    The scenario and ``overrides`` resolve as for ``evaluate`` (the first trained player's
+    training scenario by default, else ``paper``).
     """
-    from pursuit.policies.policy import team_player
-    from pursuit.training.runs import read_config
+    from pursuit.policies.render import game
 
     if isinstance(episodes, bool) or not isinstance(episodes, int):
         raise UsageError(f"--episodes: expected an integer, got {episodes!r}")
     if not 1 <= episodes <= MAX_EPISODES:
         raise UsageError(f"--episodes: {episodes} out of range; allowed [1, {MAX_EPISODES}]")
-    if scenario is None:
-        runs = [Path(x) for x in (pursuers, evaders) if Path(x).is_dir()]
-        scenario = read_config(runs[0]).scenario if runs else "paper"
-    config = load_scenario(scenario, **dict(overrides or {}))
-    rng_p, rng_e = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2))
-    pol_p = team_player(pursuers, "pursuer", config, rng_p)
-    pol_e = team_player(evaders, "evader", config, rng_e)
+    config, pol_p, pol_e, label = game(pursuers, evaders, scenario, overrides, seed)
     trajs = []
     for k in tqdm(range(episodes), desc="replay", unit="ep", disable=not progress, leave=False):
-        traj = rollout(_PairedStart(config, k), pol_p, pol_e, seed)
-        traj.info.update(scenario=_label(scenario), start=k)
+        traj = rollout(config, pol_p, pol_e, seed, episode=k)
+        traj.info.update(scenario=label, start=k)
         trajs.append(traj)
     return trajs
 
