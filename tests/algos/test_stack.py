@@ -12,6 +12,7 @@ import torch
 
 from pursuit.algos.learner import Learner
 from pursuit.algos.stack import MemberStack
+from pursuit.config import TEAMS
 from pursuit.config.run import load_run
 from pursuit.env.vector import VecEnv
 
@@ -66,7 +67,7 @@ def test_a_stack_acts_and_learns_exactly_as_its_members_alone(
     e = 7
     for step in range(3):
         obs = [_obs(run, e, 10 * step + k) for k in range(len(SEEDS))]
-        joint = {t: np.concatenate([o[t] for o in obs]) for t in obs[0].keys()}
+        joint = {t: np.concatenate([o[t] for o in obs]) for t in TEAMS}
         got = stack.act(joint, explore=True).reshape(len(SEEDS), e, 4, 2)
         for k, lrn in enumerate(alone):
             np.testing.assert_array_equal(got[k], lrn.act(obs[k], explore=True))

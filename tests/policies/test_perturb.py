@@ -11,7 +11,7 @@ import pytest
 import torch
 
 from pursuit.algos.learner import Learner
-from pursuit.config import load_scenario
+from pursuit.config import TEAMS, load_scenario
 from pursuit.config.run import load_run
 from pursuit.env.vector import VecEnv
 from pursuit.errors import UsageError
@@ -244,7 +244,7 @@ def test_only_the_evaluated_side_is_perturbed(family, level, variant, side) -> N
         side, family, level, CFG, rng, gen, WhiteBox(pol, side) if attack else None, variant
     )
     out = pert(players["pursuer"], players["evader"], obs)
-    for t in obs.keys():  # the true observations are untouched
+    for t in TEAMS:  # the true observations are untouched
         np.testing.assert_array_equal(obs[t], truth[t])
     np.testing.assert_array_equal(players[other].seen[-1], truth[other])  # it sees the truth
     if not attack:
