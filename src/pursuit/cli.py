@@ -160,9 +160,12 @@ def _train_config(args: argparse.Namespace) -> Any:
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
+    from pursuit.training.batch import read_batch
     from pursuit.training.runs import resume_command
     from pursuit.training.train import train
 
+    if args.seeds is not None or (args.resume != "no" and read_batch(Path(args.run_dir))):
+        return _cmd_train_batch(args)
     run = _train_config(args)
     resume: bool | str = {"no": False, "yes": True}.get(args.resume, "auto")
     res = train(
@@ -183,6 +186,54 @@ def _cmd_train(args: argparse.Namespace) -> int:
         since = f" (episodes {res.episodes_before} → {res.episodes})" if res.episodes_before else ""
         print(f"trained {_plural(new, 'episode')}{since} in {res.seconds:.1f} s; now {counts}")
     print(f"run folder: {res.run_dir}  (metrics.csv, checkpoints/, tb/, config.toml)")
+    return 0
+
+
+def _cmd_train_batch(args: argparse.Namespace) -> int:
+    """``train --seeds``: the seeds as one batch, a run folder per seed under --run-dir."""
+    from pursuit.config.run import load_run, parse_seeds
+    from pursuit.config.schema import _deep_merge, read_toml
+    from pursuit.training.batch import member_dir, read_batch, train_batch
+    from pursuit.training.runs import RunPaths, has_run
+
+    batch_dir = Path(args.run_dir)
+    held = read_batch(batch_dir)
+    if args.seed is not None:
+        raise UsageError("--seed with --seeds: a batch's members take their seeds from --seeds")
+    if args.resume == "no":
+        if held is not None or has_run(batch_dir):
+            raise UsageError(
+                f"--run-dir {batch_dir}: holds a run already; pass --resume to continue it, "
+                "or choose another folder"
+            )
+        seeds = parse_seeds(args.seeds)
+        run = load_run(args.preset or "paper", args.config, _train_overrides(args))
+    else:
+        if held is None:
+            raise UsageError(
+                f"--run-dir {batch_dir}: holds no batch to resume (no batch.json); drop "
+                "--resume to start one there"
+            )
+        seeds = held
+        if args.seeds is not None and parse_seeds(args.seeds) != held:
+            raise UsageError(f"--seeds: the batch in {batch_dir} holds seeds {held}; drop --seeds")
+        if args.preset is not None:
+            raise UsageError("--preset with --resume: a resumed batch keeps its members' configs")
+        ov = _train_overrides(args)
+        if args.config is not None:
+            ov = _deep_merge(read_toml(args.config), ov)
+        run = load_run(None, RunPaths(member_dir(batch_dir, seeds[0])).config, ov)
+    resume: bool | str = {"no": False, "yes": True}.get(args.resume, "auto")
+    members = [(s, member_dir(batch_dir, s)) for s in seeds]
+    results = train_batch(
+        run, members, resume, args.overwrite, not args.no_progress, batch_dir=batch_dir
+    )
+    trained = {r.run_dir for r in results}
+    for s, d in members:
+        state = "trained" if d in trained else "already finished"
+        print(f"  seed {s}: {state} — {d}")
+    secs = max((r.seconds for r in results), default=0.0)
+    print(f"batch of {len(seeds)} seeds in {batch_dir} ({secs:.1f} s for {len(results)} trained)")
     return 0
 
 
@@ -513,6 +564,11 @@ def _train_parser(sub: Any) -> None:
     )
     p.add_argument(
         "--seed", type=int, help="run seed; every generator derives from it (default: 0)"
+    )
+    p.add_argument(
+        "--seeds",
+        help="train several seeds as one batch in this process, e.g. 0-9 or 0,3,7: one run "
+        "folder per seed, --run-dir/seed-S (not with --seed)",
     )
     p.add_argument(
         "--num-envs",

@@ -357,6 +357,18 @@ def _load_reason(exc: Exception) -> str:
     return f"{type(exc).__name__}: {lines[0][:200] if lines else ''}"
 
 
+def named(ckpt_root: Path, name: str) -> Path:
+    """The checkpoint ``name``, verified (CheckpointError if it is missing or damaged)."""
+    path = ckpt_root / name
+    verify(path)
+    return path
+
+
+def valid_names(ckpt_root: Path) -> list[str]:
+    """Names of the checkpoints that verify, oldest first."""
+    return [c.name for c in list_checkpoints(ckpt_root) if _is_valid(c)]
+
+
 def latest(ckpt_root: Path, auto: bool = False) -> Path | None:
     """The newest checkpoint. If it does not verify: CheckpointError, or with ``auto`` the
     newest one that does (with a warning). None when there is no checkpoint at all."""

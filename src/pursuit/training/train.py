@@ -127,8 +127,10 @@ class Trainer:
         resume: bool | str = False,
         overwrite: bool = False,
         progress: bool = True,
+        resume_from: str | None = None,
     ) -> None:
         self.run, self.run_dir, self.progress = run, Path(run_dir), progress
+        self.resume_from = resume_from  # a checkpoint name: resume from it, not the newest
         self.paths = RunPaths(self.run_dir)
         check_resumable(self.run_dir, bool(resume))
         # An existing folder is locked first, so a second writer is refused before any
@@ -175,7 +177,11 @@ class Trainer:
         keep_rows: int | None = None
         self.obs = first_obs
         if resuming:
-            path = checkpoint.latest(self.ckpt_root, auto=resume == "auto")
+            path = (
+                checkpoint.named(self.ckpt_root, self.resume_from)
+                if self.resume_from is not None
+                else checkpoint.latest(self.ckpt_root, auto=resume == "auto")
+            )
             if path is None:
                 warnings.warn(
                     f"{self.ckpt_root}: no checkpoint yet; training {self.run_dir} from the start",

@@ -1,0 +1,449 @@
+"""K seeds of one run configuration trained in one process (``pursuit train --seeds 0-9``).
+
+Each *member* is an ordinary run — a :class:`~pursuit.training.train.Trainer` with its own run
+folder, lock, replay buffer, metrics, checkpoints and every generator seeded as the single run
+of its seed — and the batch ties them together:
+
+- one env batch of K × E games: member k's envs are rows k·E … (k+1)·E − 1, each keyed from
+  the member's own seed exactly as its single run keys them;
+- one :class:`~pursuit.algos.stack.MemberStack`: the members' networks stacked on the group
+  axis, so one forward pass acts for every member and one update round steps all K × agents
+  networks;
+- per member, its own minibatches (its buffer's generator), exploration noise, state attack,
+  scripted players.
+
+Member k computes, bit for bit, what the single run of its seed computes with the same thread
+count (``tests/training/test_batch.py`` compares checkpoint content hashes and metrics rows).
+Members checkpoint together, whenever one of them reaches its checkpoint interval (with
+fixed-length episodes, the default, that is exactly when each would alone), so a batch
+resumes as a whole from the newest checkpoint every unfinished member holds; a member that
+reaches its episode count saves, writes ``DONE`` and leaves the batch's bookkeeping.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import signal
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from pursuit import memory
+from pursuit.algos.stack import MemberStack
+from pursuit.config import TEAMS
+from pursuit.config.run import RunConfig
+from pursuit.env.core import StepOut
+from pursuit.env.metrics import episode_metrics
+from pursuit.env.state import EnvState
+from pursuit.env.vector import TeamObs, VecEnv, estimate_bytes
+from pursuit.errors import CheckpointError, Interrupted, NumericalError, UsageError
+from pursuit.training import checkpoint
+from pursuit.training.buffer import ReplayBuffer
+from pursuit.training.runs import DONE, FolderLock, RunPaths, has_run, record_timing
+from pursuit.training.train import (
+    StopFlag,
+    Trainer,
+    TrainResult,
+    _diagnose,
+    _Speed,
+    _TensorBoard,
+    _where_nonfinite,
+)
+
+BATCH_FILE = "batch.json"
+
+
+def member_dir(batch_dir: Path, seed: int) -> Path:
+    """Member ``seed``'s run folder in a batch folder of ``pursuit train --seeds``."""
+    return batch_dir / f"seed-{seed}"
+
+
+class MemberEnv:
+    """Member k's rows of the batch's env, as much of a :class:`VecEnv` as a Trainer's
+    checkpoints read and its restores write (``state``, ``_seed``, ``obs``)."""
+
+    def __init__(self, env: VecEnv, k: int, num_envs: int, seed: int) -> None:
+        self._env, self.rows = env, slice(k * num_envs, (k + 1) * num_envs)
+        self.num_envs, self._seed, self.obs = num_envs, seed, None
+        self.agent_names = env.agent_names
+
+    @property
+    def state(self) -> EnvState:
+        return EnvState(*(a[self.rows] for a in self._env.state))
+
+    @state.setter
+    def state(self, value: EnvState) -> None:
+        for dst, src in zip(self._env.state, value):
+            dst[self.rows] = src
+
+
+def _rows(out: StepOut, sl: slice) -> StepOut:
+    """The envs ``sl`` of a batched step's outputs."""
+    return StepOut(
+        obs=TeamObs({t: out.obs[t][sl] for t in TEAMS}),
+        next_obs=TeamObs({t: out.next_obs[t][sl] for t in TEAMS}),
+        reward=out.reward[sl],
+        terminated=out.terminated[sl],
+        truncated=out.truncated[sl],
+        in_range=out.in_range[sl],
+        caught_by=out.caught_by[sl],
+        collided=out.collided[sl],
+        unsafe=out.unsafe[sl],
+        episode={k: v[sl] for k, v in out.episode.items()},
+    )
+
+
+def check_batch_memory(run: RunConfig, k: int) -> None:
+    """Refuse (UsageError, before anything is allocated) a batch whose replay buffers and env
+    batch exceed 80 % of the available memory, naming ``--seeds`` and the estimates."""
+    cfg, t = run.scenario, run.train
+    shapes = {tm: (cfg.team_size(tm), cfg.obs_dim(tm)) for tm in TEAMS}
+    per = ReplayBuffer.estimate_bytes(t.buffer_size, shapes, cfg.num_agents)
+    need = k * per + estimate_bytes(cfg, k * t.num_envs)
+    avail = memory.available_memory()
+    if avail is not None and need > 0.8 * avail:
+        raise UsageError(
+            f"--seeds: {k} members need about {need / 2**20:,.0f} MiB ({per / 2**20:,.0f} MiB of "
+            f"replay buffer each, train.buffer_size = {t.buffer_size}), but only "
+            f"{avail / 2**20:,.0f} MiB is available (allowed: at most 80 %); train fewer seeds "
+            "at once or use a smaller buffer_size"
+        )
+
+
+def _finished(run_dir: Path, target: int) -> bool:
+    """The run folder holds a run trained to at least ``target`` episodes (``DONE``, and its
+    newest checkpoint that far)."""
+    if not (run_dir / DONE).is_file():
+        return False
+    names = checkpoint.valid_names(RunPaths(run_dir).checkpoints)
+    return bool(names) and int(names[-1].split("-")[1]) >= target
+
+
+def common_checkpoint(run_dirs: Sequence[Path]) -> list[str] | None:
+    """Each run folder's checkpoint at the newest point (update rounds and vec steps) where
+    every one of ``run_dirs`` holds a valid checkpoint — the batch resumes there; None when
+    some folder has no checkpoint at all."""
+    points: list[dict[str, str]] = []
+    for d in run_dirs:
+        names = checkpoint.valid_names(RunPaths(d).checkpoints)
+        points.append({n.split("-", 2)[2]: n for n in names})  # key: "updates-vec_steps"
+    if not points or not all(points):
+        return None
+    shared = set.intersection(*(set(p) for p in points))
+    if not shared:
+        raise CheckpointError(
+            "the batch's members hold no checkpoint of a common point ("
+            + "; ".join(f"{d}: {sorted(p.values())[-1:]}" for d, p in zip(run_dirs, points))
+            + "); resume them one by one (pursuit train --run-dir MEMBER --resume)"
+        )
+    key = max(shared)  # zero-padded counters: the text order is the numeric order
+    return [p[key] for p in points]
+
+
+@dataclass
+class Member:
+    """One seed of a batch: its Trainer and the batch's bookkeeping of it."""
+
+    seed: int
+    trainer: Trainer
+    index: int
+    active: bool = True
+    speed: _Speed | None = None
+    tb: _TensorBoard | None = None
+    episodes_before: int = 0
+
+
+class BatchTrainer:
+    """Trains ``members`` [(seed, run folder)] of ``run`` (whose own seed is ignored) as one.
+
+    ``resume``/``overwrite`` apply to every member folder as in :class:`Trainer`; members
+    already finished (``DONE``) are left as they are. ``batch_dir`` (``train --seeds``) is
+    locked and records the batch; reproductions pass their own member folders.
+    """
+
+    def __init__(
+        self,
+        run: RunConfig,
+        members: Sequence[tuple[int, Path]],
+        resume: bool | str = False,
+        overwrite: bool = False,
+        progress: bool = True,
+        batch_dir: Path | None = None,
+    ) -> None:
+        if not members:
+            raise UsageError("--seeds: a batch needs at least one seed")
+        self.run, self.progress, self.batch_dir = run, progress, batch_dir
+        self.lock = FolderLock(batch_dir, "batch folder").acquire() if batch_dir else None
+        self.members: list[Member] = []
+        try:
+            self._setup(members, resume, overwrite)
+        except BaseException:
+            self.close()
+            raise
+
+    def _setup(
+        self, members: Sequence[tuple[int, Path]], resume: bool | str, overwrite: bool
+    ) -> None:
+        target = self.run.train.episodes
+        todo = [(s, Path(d)) for s, d in members if overwrite or not _finished(Path(d), target)]
+        self.finished = [(s, Path(d)) for s, d in members if (s, Path(d)) not in todo]
+        if not todo:
+            return
+        check_batch_memory(self.run, len(todo))
+        start = common_checkpoint([d for _, d in todo]) if resume else None
+        for i, (seed, d) in enumerate(todo):
+            run_k = replace(self.run, train=replace(self.run.train, seed=int(seed)))
+            resume_k: bool | str = resume if has_run(d) else False
+            name = start[i] if start is not None else None
+            t = Trainer(run_k, d, resume_k, overwrite, progress=False, resume_from=name)
+            self.members.append(Member(int(seed), t, i, episodes_before=t.c.episodes))
+        counters = {(m.trainer.c.updates, m.trainer.c.vec_steps) for m in self.members}
+        if len(counters) > 1:
+            raise CheckpointError(
+                "the batch's members are at different points ("
+                + ", ".join(
+                    f"seed {m.seed}: {m.trainer.c.vec_steps} vec steps" for m in self.members
+                )
+                + "); resume them one by one, or as separate batches"
+            )
+        self.e = self.run.train.num_envs
+        k = len(self.members)
+        self.env = VecEnv(self.run.scenario, k * self.e, seed=0)
+        self.env.state = EnvState(
+            *(np.concatenate(parts) for parts in zip(*(m.trainer.env.state for m in self.members)))
+        )
+        self.obs = TeamObs(
+            {tm: np.concatenate([m.trainer.obs[tm] for m in self.members]) for tm in TEAMS}
+        )
+        self.env.obs = self.obs
+        for m in self.members:
+            t = m.trainer
+            t.env = MemberEnv(self.env, m.index, self.e, t.env._seed)  # type: ignore[assignment]
+        self.stack = MemberStack([m.trainer.learner for m in self.members])
+        if self.batch_dir is not None:
+            _write_batch_file(self.batch_dir, [s for s, _ in members])
+
+    def close(self) -> None:
+        for m in self.members:
+            m.trainer.close()
+        if self.lock is not None:
+            self.lock.release()
+
+    # ---------------------------------------------------------------- loop
+    @property
+    def active(self) -> list[Member]:
+        return [m for m in self.members if m.active]
+
+    def collect(self) -> None:
+        """One vectorised step of every member's envs; each member's part stored and logged
+        as its own run's ``collect`` would."""
+        a = self.stack.act(self.obs, explore=True)
+        out = self.env.step(a)
+        for m in self.members:
+            t, rows = m.trainer, slice(m.index * self.e, (m.index + 1) * self.e)
+            part = _rows(out, rows)
+            if not m.active:
+                continue
+            if not (
+                np.isfinite(part.reward).all()
+                and all(np.isfinite(v).all() for v in part.next_obs.values())
+            ):
+                where = _where_nonfinite(part.reward, part.next_obs, self.env.agent_names)
+                raise NumericalError(f"seed {m.seed} ({t.run_dir}): {where}")
+            t.buffer.add(t.obs, a[rows], part.reward, part.next_obs, part.terminated)
+            t.obs = part.obs
+            t.c.vec_steps += 1
+            t.c.env_steps += self.e
+            if part.done.any():
+                rows_m = episode_metrics(part, self.run.scenario.num_pursuers)
+                t.metrics.write(t.c.episodes, rows_m, t.c.env_steps, t.c.updates)
+                n = len(rows_m["env"])
+                t.c.episodes += n
+                t.c.metrics_rows += n
+                t.recent.extend(rows_m["success"].tolist())
+                t.window.add(rows_m)
+        self.obs = out.obs
+
+    def update(self, n: int) -> None:
+        bsz = self.run.train.batch_size
+        for _ in range(n):
+            batches = [m.trainer.buffer.sample(bsz) for m in self.members]
+            try:
+                losses = self.stack.update(batches)
+            except NumericalError as exc:
+                raise self._numerical(exc, batches) from None
+            for m in self.active:
+                m.trainer.last_stats = losses[m.index]
+                m.trainer.c.updates += 1
+
+    def _numerical(
+        self, exc: NumericalError, batches: list[dict[str, np.ndarray]]
+    ) -> NumericalError:
+        """The error of one member, as its single run would word it, naming its seed."""
+        msg = str(exc)
+        hit = re.match(r"member (\d+) (.*)", msg)
+        k, where = (int(hit.group(1)), hit.group(2)) if hit else (0, msg)
+        t = self.members[k].trainer
+        why = _diagnose(where, batches[k], t.learner, t.last_ckpt)
+        return NumericalError(f"seed {self.members[k].seed} ({t.run_dir}): {why}")
+
+    def run_loop(self) -> list[TrainResult]:
+        """Train every member to ``train.episodes``; returns each member's result (finished
+        members as they were). Releases every lock when it returns or raises."""
+        try:
+            return self._loop() if self.members else []
+        finally:
+            self.close()
+
+    def _loop(self) -> list[TrainResult]:
+        from tqdm.auto import tqdm
+
+        t_cfg = self.run.train
+        start, cpu0 = time.perf_counter(), time.process_time()
+        for m in self.members:
+            m.speed = _Speed(m.trainer.c, start)
+            m.tb = _TensorBoard(m.trainer.paths.tb, m.trainer.c.episodes)
+        total = t_cfg.episodes * len(self.members)
+        done0 = sum(min(m.trainer.c.episodes, t_cfg.episodes) for m in self.members)
+        bar = tqdm(
+            total=total,
+            initial=done0,
+            unit="ep",
+            disable=not self.progress,
+            dynamic_ncols=True,
+            desc=f"train ×{len(self.members)}",
+        )
+        torch.set_flush_denormal(True)  # as Trainer: see its note
+        try:
+            with StopFlag() as stop:
+                self._finish_reached()
+                while self.active:
+                    lead = self.active[0].trainer
+                    before_steps = lead.c.env_steps
+                    before = {m.seed: m.trainer.c.episodes for m in self.active}
+                    self.collect()
+                    self.update(lead.updates_due(before_steps))
+                    self._after_step(before, bar)
+                    if stop.signum is not None:
+                        paths = [m.trainer.save() for m in self.active]
+                        raise Interrupted(
+                            f"stopped by {signal.Signals(stop.signum).name}; checkpoints of "
+                            f"{len(paths)} members verified. Continue with --resume: "
+                            + self.resume_command()
+                        )
+        finally:
+            torch.set_flush_denormal(False)
+            bar.close()
+            wall, cpu = time.perf_counter() - start, time.process_time() - cpu0
+            k = max(len(self.members), 1)
+            for m in self.members:
+                if m.tb is not None:
+                    m.tb.close()
+                if m.trainer.metrics is not None and not m.trainer.metrics.fh.closed:
+                    m.trainer.metrics.close()
+                # A batch's time is shared evenly among its members.
+                record_timing(m.trainer.run_dir, wall / k, cpu / k, m.trainer.c.episodes)
+            if self.batch_dir is not None:
+                _record_batch_timing(self.batch_dir, wall, cpu, k)
+        return [self._result(m, time.perf_counter() - start) for m in self.members]
+
+    def _after_step(self, before: dict[int, int], bar: Any) -> None:
+        t_cfg = self.run.train
+        every, target = t_cfg.checkpoint_every, t_cfg.episodes
+        new = sum(
+            min(m.trainer.c.episodes, target) - min(before[m.seed], target) for m in self.active
+        )
+        if new:
+            bar.update(new)
+        if any(m.trainer.c.episodes // every > before[m.seed] // every for m in self.active):
+            for m in self.active:  # together: the batch resumes from a common point
+                m.trainer.save()
+        for m in self.active:
+            if m.speed is not None and m.trainer.c.episodes - m.speed.episode >= t_cfg.log_every:
+                self._log(m)
+        self._finish_reached()
+
+    def _finish_reached(self) -> None:
+        """Members at their episode count: a final checkpoint (unless one was just written),
+        ``DONE``, and out of the batch's bookkeeping."""
+        target = self.run.train.episodes
+        for m in self.active:
+            t = m.trainer
+            if t.c.episodes < target:
+                continue
+            name = checkpoint.checkpoint_name(t.c.episodes, t.c.updates, t.c.vec_steps)
+            if t.last_ckpt is None or t.last_ckpt.name != name:
+                t.save()
+            t.paths.done.write_text(f"{t.c.episodes} episodes, {t.c.updates} updates\n")
+            t.metrics.close()
+            m.active = False
+
+    def _log(self, m: Member) -> None:
+        t = m.trainer
+        assert m.speed is not None and m.tb is not None
+        rates = m.speed.tick(t.c)
+        cap = float(np.mean(t.recent)) if t.recent else 0.0
+        m.tb.log(t.c.episodes, {**t.window.pop(), "capture_rate_recent": cap}, rates, t.last_stats)
+
+    def _result(self, m: Member, seconds: float) -> TrainResult:
+        t = m.trainer
+        return TrainResult(
+            t.run_dir,
+            t.c.episodes,
+            t.c.updates,
+            t.c.env_steps,
+            seconds,
+            t.last_ckpt,
+            episodes_before=m.episodes_before,
+            target=self.run.train.episodes,
+        )
+
+    def resume_command(self) -> str:
+        import shlex
+
+        if self.batch_dir is not None:
+            return f"pursuit train --run-dir {shlex.quote(str(self.batch_dir))} --resume"
+        return "rerun the same command"
+
+
+def _write_batch_file(batch_dir: Path, seeds: list[int]) -> None:
+    path = batch_dir / BATCH_FILE
+    data = json.loads(path.read_text()) if path.is_file() else {}
+    data.update({"seeds": seeds, "members": {str(s): member_dir(Path("."), s).name for s in seeds}})
+    path.write_text(json.dumps(data, indent=1) + "\n")
+
+
+def _record_batch_timing(batch_dir: Path, wall: float, cpu: float, k: int) -> None:
+    path = batch_dir / BATCH_FILE
+    data = json.loads(path.read_text()) if path.is_file() else {}
+    data.setdefault("sessions", []).append(
+        {"wall_s": round(wall, 3), "cpu_s": round(cpu, 3), "members": k, "ended": time.time()}
+    )
+    path.write_text(json.dumps(data, indent=1) + "\n")
+
+
+def read_batch(batch_dir: Path) -> list[int] | None:
+    """The seeds of a ``train --seeds`` batch folder, or None if ``batch_dir`` is not one."""
+    path = Path(batch_dir) / BATCH_FILE
+    if not path.is_file():
+        return None
+    return [int(s) for s in json.loads(path.read_text())["seeds"]]
+
+
+def train_batch(
+    run: RunConfig,
+    members: Sequence[tuple[int, Path]],
+    resume: bool | str = False,
+    overwrite: bool = False,
+    progress: bool = True,
+    batch_dir: Path | None = None,
+) -> list[TrainResult]:
+    """Train the seeds ``members`` [(seed, run folder)] of ``run`` as one batch."""
+    trainer = BatchTrainer(run, members, resume, overwrite, progress, batch_dir)
+    return trainer.run_loop()
