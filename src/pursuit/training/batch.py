@@ -190,12 +190,17 @@ class BatchTrainer:
     def _setup(
         self, members: Sequence[tuple[int, Path]], resume: bool | str, overwrite: bool
     ) -> None:
+        if self.batch_dir is not None:  # first: a batch stopped at any moment resumes as one
+            _write_batch_file(self.batch_dir, [int(s) for s, _ in members])
         target = self.run.train.episodes
         todo = [(s, Path(d)) for s, d in members if overwrite or not _finished(Path(d), target)]
         self.finished = [(s, Path(d)) for s, d in members if (s, Path(d)) not in todo]
         if not todo:
             return
         check_batch_memory(self.run, len(todo))
+        if resume and resume != "auto":  # a damaged newest checkpoint is refused, as alone
+            for _, d in todo:
+                checkpoint.latest(RunPaths(d).checkpoints)
         start = common_checkpoint([d for _, d in todo]) if resume else None
         for i, (seed, d) in enumerate(todo):
             run_k = replace(self.run, train=replace(self.run.train, seed=int(seed)))
@@ -226,8 +231,6 @@ class BatchTrainer:
             t = m.trainer
             t.env = MemberEnv(self.env, m.index, self.e, t.env._seed)  # type: ignore[assignment]
         self.stack = MemberStack([m.trainer.learner for m in self.members])
-        if self.batch_dir is not None:
-            _write_batch_file(self.batch_dir, [s for s, _ in members])
 
     def close(self) -> None:
         for m in self.members:
