@@ -1,0 +1,58 @@
+"""A sweep in seed batches: runs of one configuration that differ in their seed train together,
+with exactly the results of one run per job; batches form only of runs at the same point."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from pursuit.config.run import load_run
+from pursuit.experiments.sweep import RunSpec, plan_jobs, run_sweep
+from pursuit.training.train import train
+
+SMALL = {
+    "episodes": 30,
+    "num_envs": 10,
+    "batch_size": 32,
+    "buffer_size": 2000,
+    "warmup": 200,
+    "checkpoint_every": 15,
+}
+
+
+def _spec(pursuers: str, seed: int, **train_kw: int) -> RunSpec:
+    over = {"pursuers": pursuers, "train": {**SMALL, "seed": seed, **train_kw}}
+    return RunSpec(f"{pursuers}-s{seed}", load_run("smoke", overrides=over))
+
+
+def _hashes(run_dir: Path) -> tuple[dict, bytes]:
+    (ckpt,) = sorted((run_dir / "checkpoints").glob("ckpt-*"))[-1:]
+    return (
+        json.loads((ckpt / "manifest.json").read_text())["content_sha256"],
+        (run_dir / "metrics.csv").read_bytes(),
+    )
+
+
+def test_batched_sweep_equals_one_run_per_job(tmp_path: Path) -> None:
+    specs = [_spec("maddpg", s) for s in (0, 1, 2)] + [_spec("a2maddpg", s) for s in (0, 1)]
+    jobs = plan_jobs(specs, tmp_path / "b", batch=2)
+    assert sorted(len(j) for j in jobs) == [1, 2, 2]  # maddpg 2 + 1, a2maddpg 2
+    assert all(len({s.run.pursuers for s in j}) == 1 for j in jobs)
+    one = run_sweep(specs, tmp_path / "one", workers=1, threads=1)
+    two = run_sweep(specs, tmp_path / "b", workers=1, batch=2, threads=1)
+    assert set(one.status.values()) == set(two.status.values()) == {"done"}
+    for s in specs:
+        assert _hashes(tmp_path / "one" / s.name) == _hashes(tmp_path / "b" / s.name), s.name
+    again = run_sweep(specs, tmp_path / "b", workers=1, batch=2, threads=1)
+    assert set(again.status.values()) == {"skipped"}  # finished runs are reused
+
+
+def test_batches_form_only_of_runs_at_the_same_point(tmp_path: Path) -> None:
+    specs = [_spec("maddpg", s) for s in (0, 1, 2, 3)]
+    half = _spec("maddpg", 1, episodes=15)  # seed 1 half-way: a checkpoint at episode 15
+    train(half.run, tmp_path / specs[1].name, progress=False)
+    done = _spec("maddpg", 3)
+    train(done.run, tmp_path / specs[3].name, progress=False)
+    jobs = plan_jobs(specs, tmp_path, batch=4)
+    names = sorted(sorted(s.name for s in j) for j in jobs)
+    assert names == [["maddpg-s0", "maddpg-s2"], ["maddpg-s1"], ["maddpg-s3"]]
