@@ -342,6 +342,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         workers=args.workers,
         device=args.device,
         progress=not args.no_progress,
+        batch=args.batch_seeds,
     )
     if res["failed"]:
         print(
@@ -652,11 +653,25 @@ def _experiment_parsers(sub: Any) -> None:
         sub,
         "reproduce",
         "rerun the paper's experiments: train, evaluate, write tables, figures, report.md",
-        "Rerunning continues where it stopped; finished runs are reused.",
+        "Experiments: the paper's exp1 … exp5; robust (test-time perturbations), crossplay,\n"
+        "ablation (A2-MADDPG's parts alone, a noise control, sensitivity sweeps) and readings\n"
+        "(the paper's literal episode end; beta3 = 0.1); all = every one. Rerunning continues\n"
+        "where it stopped; finished runs are reused.",
     )
-    p.add_argument("experiments", nargs="+", metavar="EXP", help="exp1 … exp5, or all")
+    p.add_argument(
+        "experiments",
+        nargs="+",
+        metavar="EXP",
+        help="exp1 … exp5, robust, crossplay, ablation, readings, or all",
+    )
     p.add_argument("--scale", default="smoke", help="smoke, quick or paper")
     p.add_argument("--seeds", type=int, default=1, help="training seeds per algorithm")
+    p.add_argument(
+        "--batch-seeds",
+        type=int,
+        help="most seeds of one configuration trained together as one batch (default: "
+        "all, up to 10 or what memory holds; 1 trains each run alone — the same results)",
+    )
     p.add_argument("--out", default="reproduction", help="output folder")
     p.add_argument("--backend", default="local", choices=["local", "ray"], help="where runs train")
     p.add_argument("--address", help="Ray cluster address (default: start a local Ray)")

@@ -14,7 +14,7 @@ import pandas as pd
 import torch
 
 from pursuit.errors import UsageError
-from pursuit.experiments import claims, figures, paper, stats, tables
+from pursuit.experiments import claims, figures, paper, report_robust, stats, tables
 from pursuit.experiments.grid import SCALE_SPECS, ScaleSpec
 
 
@@ -56,6 +56,7 @@ def build_report(out: str | Path) -> Path:
             notes.extend(note)
     claims_md = _claims_section(out, built)
     profiles = _profiles_section(out, built)
+    robust = report_robust.sections(out, exps, seeds)
     report = out / "report.md"
     report.write_text(
         _header(out, meta)
@@ -65,6 +66,7 @@ def build_report(out: str | Path) -> Path:
         + "\n\n"
         + "\n".join(sections)
         + profiles
+        + robust
     )
     return report
 

@@ -2,15 +2,20 @@
 
 Layout of the output folder::
 
-    runs/<run>/            one training run per (pursuers, evaders, seed); see pursuit.training.runs
-    eval/exp3/<run>.npz    Table 5 start: trajectory (+ .json metrics) of each exp1 run
-    eval/exp4/<run>.csv    exp1 policies on the paired random test episodes
-    eval/exp5/<run>.csv    exp2 policies, likewise
+    runs/<run>/            one training run per (pursuers, evaders[, tag], seed); see
+                           pursuit.training.runs; seeds of one cell train in seed batches
+    eval/…                 every evaluation (pursuit.experiments.evaluations)
     reproduce.json         what was asked: experiments, scale, seeds, version
-    report.md, table*.md/.csv, exp3.md/.csv, fig9–fig13 .png/.pdf   (pursuit.experiments.report)
+    report.md, claims.*, table*.*, exp3.*, robust/crossplay/ablation/readings tables,
+    fig9–fig13, profiles, robustness and cross-play figures   (pursuit.experiments.report)
+
+Experiments: the paper's exp1 … exp5, and ``robust`` (test-time perturbations of the exp1
+pursuers and exp2 evaders), ``crossplay`` (exp1 pursuers × exp2 evaders and scripted
+players), ``ablation`` (A2-MADDPG's parts alone, the noise control, sensitivity to ε and
+σ_s) and ``readings`` (Exp 1 and 4 under the paper's literal episode end and β3 = 0.1).
 
 Every step skips what is already there: finished runs are reused, half-way runs resume,
-evaluations are recomputed only when their run changed. The folder is locked
+evaluations are recomputed only when their runs changed. The folder is locked
 (``.lock``, :class:`pursuit.training.runs.FolderLock`) while a reproduction writes it; each
 training run locks its own run folder too.
 """
@@ -23,13 +28,39 @@ from pathlib import Path
 from typing import Any
 
 from pursuit.errors import UsageError
-from pursuit.experiments.grid import SCALE_SPECS, SCALES, exp_pairs, run_name, training_specs
+from pursuit.experiments import evaluations
+from pursuit.experiments.evaluations import EVAL_SEED
+from pursuit.experiments.grid import SCALES, training_specs
 from pursuit.experiments.sweep import Backend, run_sweep
-from pursuit.training.runs import DONE, FolderLock
+from pursuit.training.runs import FolderLock
 
-EXPERIMENTS = ("exp1", "exp2", "exp3", "exp4", "exp5")
-EVAL_SEED = 2021  # the paired test episodes: identical starts for every policy
-TRAINS_FOR = {"exp1": "exp1", "exp2": "exp2", "exp3": "exp1", "exp4": "exp1", "exp5": "exp2"}
+__all__ = ["EVAL_SEED", "EXPERIMENTS", "TRAINS_FOR", "expand", "reproduce"]
+
+EXPERIMENTS = (
+    "exp1",
+    "exp2",
+    "exp3",
+    "exp4",
+    "exp5",
+    "robust",
+    "crossplay",
+    "ablation",
+    "readings",
+)
+#: The training experiments (grid cells) each experiment needs.
+TRAINS_FOR: dict[str, tuple[str, ...]] = {
+    "exp1": ("exp1",),
+    "exp2": ("exp2",),
+    "exp3": ("exp1",),
+    "exp4": ("exp1",),
+    "exp5": ("exp2",),
+    "robust": ("exp1", "exp2"),
+    "crossplay": ("exp1", "exp2"),
+    "ablation": ("ablation",),
+    "readings": ("readings",),
+}
+#: The most seeds of one cell a reproduction trains as one batch (``--batch-seeds``).
+MAX_BATCH = 10
 
 
 def expand(exps: list[str]) -> list[str]:
@@ -44,72 +75,19 @@ def expand(exps: list[str]) -> list[str]:
     return out
 
 
-def _stale(target: Path, run_dir: Path) -> bool:
-    done = run_dir / DONE
-    return not target.is_file() or (
-        done.is_file() and done.stat().st_mtime > target.stat().st_mtime
-    )
+def auto_batch(seeds: int, run: Any) -> int:
+    """Seeds per batch: all of a cell's seeds up to :data:`MAX_BATCH`, fewer where half the
+    available memory would not hold their replay buffers."""
+    from pursuit import memory
+    from pursuit.config import TEAMS
+    from pursuit.training.buffer import ReplayBuffer
 
-
-def evaluations(exps: list[str], seeds: list[int]) -> int:
-    """How many evaluations :func:`evaluate_runs` goes through (for the progress bar)."""
-    return sum(
-        len(exp_pairs(TRAINS_FOR[x])) * len(seeds) for x in exps if x in ("exp3", "exp4", "exp5")
-    )
-
-
-def evaluate_runs(
-    out: Path,
-    exps: list[str],
-    seeds: list[int],
-    scale: str,
-    log: Any = print,
-    tick: Any = None,
-) -> None:
-    """Experiments 3–5 on the finished runs (pure evaluation: nothing trains here);
-    ``tick()`` after each run's evaluation, done or skipped."""
-    import json as _json
-
-    import pandas as pd
-
-    from pursuit.policies.evaluate import play
-    from pursuit.policies.policy import load_policy
-    from pursuit.policies.rollout import rollout
-
-    episodes = SCALE_SPECS[scale].eval_episodes
-    for exp in (x for x in exps if x in ("exp3", "exp4", "exp5")):
-        (out / "eval" / exp).mkdir(parents=True, exist_ok=True)
-        for p, e in exp_pairs(TRAINS_FOR[exp]):
-            for s in seeds:
-                name = run_name(p, e, s)
-                run_dir = out / "runs" / name
-                target = out / "eval" / exp / (f"{name}.npz" if exp == "exp3" else f"{name}.csv")
-                if tick is not None:
-                    tick()
-                if not (run_dir / DONE).is_file():
-                    log(f"  {exp}: {name} has not finished training; skipped")
-                    continue
-                if not _stale(target, run_dir):
-                    continue
-                policy = load_policy(run_dir)
-                if exp == "exp3":
-                    traj = rollout(
-                        "exp3", policy.team("pursuer"), policy.team("evader"), seed=EVAL_SEED
-                    )
-                    traj.save(target)
-                    target.with_suffix(".json").write_text(
-                        _json.dumps({"run": name, "metrics": traj.metrics}, indent=2)
-                    )
-                else:
-                    rows = play(
-                        policy.team("pursuer"),
-                        policy.team("evader"),
-                        policy.scenario,
-                        episodes,
-                        EVAL_SEED,
-                    )
-                    pd.DataFrame(rows).to_csv(target, index=False)
-                log(f"  {exp}: evaluated {name}")
+    cfg = run.scenario
+    shapes = {t: (cfg.team_size(t), cfg.obs_dim(t)) for t in TEAMS}
+    per = ReplayBuffer.estimate_bytes(run.train.buffer_size, shapes, cfg.num_agents)
+    avail = memory.available_memory()
+    fit = MAX_BATCH if avail is None else max(1, int(0.5 * avail // max(per, 1)))
+    return max(1, min(seeds, MAX_BATCH, fit))
 
 
 def reproduce(
@@ -123,8 +101,12 @@ def reproduce(
     device: str = "cpu",
     log: Any = None,
     progress: Any = True,
+    batch: int | None = None,
 ) -> dict[str, Any]:
     """Run the requested experiments at ``scale`` with ``seeds`` training seeds into ``out``.
+
+    ``batch``: the most seeds of one cell trained together (default :func:`auto_batch`; 1
+    trains every run on its own — the same results, slower).
 
     ``progress``: one overall bar with an ETA over the training runs, then the evaluations
     (True), none (False), or a tqdm bar to add these steps to (the demo's). ``log``: where
@@ -135,10 +117,14 @@ def reproduce(
         raise UsageError(f"--scale: {scale!r} is not one of {', '.join(SCALES)}")
     if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
         raise UsageError(f"--seeds: {seeds!r} out of range; allowed [1, 100]")
+    if batch is not None and (isinstance(batch, bool) or not 1 <= batch <= 1024):
+        raise UsageError(f"--batch-seeds: {batch!r} out of range; allowed [1, 1024]")
     exps = expand(exps)
     out = Path(out)
     with FolderLock(out, "reproduction folder"):
-        return _reproduce(exps, scale, seeds, out, backend, address, workers, device, log, progress)
+        return _reproduce(
+            exps, scale, seeds, out, backend, address, workers, device, log, progress, batch
+        )
 
 
 def _reproduce(
@@ -152,6 +138,7 @@ def _reproduce(
     device: str,
     log: Any,
     progress: Any,
+    batch: int | None,
 ) -> dict[str, Any]:
     from tqdm.auto import tqdm
 
@@ -159,9 +146,10 @@ def _reproduce(
     from pursuit.experiments.report import build_report
 
     seed_list = _record_request(out, exps, scale, seeds, __version__)
-    train_exps = sorted({TRAINS_FOR[x] for x in exps})
+    train_exps = sorted({t for x in exps for t in TRAINS_FOR[x]})
     specs = training_specs(train_exps, scale, seed_list, device)
-    steps = len(specs) + evaluations(exps, seed_list)
+    size = batch if batch is not None else auto_batch(len(seed_list), specs[0].run)
+    steps = len(specs) + evaluations.steps(exps, seed_list)
     if isinstance(progress, bool):
         bar = tqdm(total=steps, desc="reproduce", unit="step", disable=not progress)
     else:
@@ -171,7 +159,7 @@ def _reproduce(
     say = log or (bar.write if not bar.disable else print)
     say(
         f"reproduce {', '.join(exps)} at scale {scale!r}, seeds {seed_list}: {len(specs)} training "
-        f"runs ({backend} backend) into {out / 'runs'}"
+        f"runs in seed batches of up to {size} ({backend} backend) into {out / 'runs'}"
     )
     start = time.perf_counter()
     done = {"n": 0}
@@ -186,15 +174,38 @@ def _reproduce(
 
     try:
         result = run_sweep(
-            specs, out / "runs", backend=backend, workers=workers, address=address, progress=tick
+            specs,
+            out / "runs",
+            backend=backend,
+            workers=workers,
+            address=address,
+            progress=tick,
+            batch=size,
         )
         say(f"training finished in {time.perf_counter() - start:.0f} s; evaluating")
-        evaluate_runs(out, exps, seed_list, scale, say, tick=lambda: bar.update(1))
+        t_eval = time.perf_counter()
+        evaluations.evaluate_all(out, exps, seed_list, scale, say, tick=lambda: bar.update(1))
+        _record_time(out, exps, time.perf_counter() - start, time.perf_counter() - t_eval)
     finally:
         if bar is not progress:
             bar.close()
     report = build_report(out)
     return {"report": report, "failed": result.failed}
+
+
+def _record_time(out: Path, exps: list[str], total: float, evaluation: float) -> None:
+    """Append this call's wall-clock (training + evaluation) to ``reproduce.json``."""
+    meta_path = out / "reproduce.json"
+    meta = json.loads(meta_path.read_text())
+    meta.setdefault("sessions", []).append(
+        {
+            "experiments": exps,
+            "wall_s": round(total, 1),
+            "evaluation_s": round(evaluation, 1),
+            "ended": time.time(),
+        }
+    )
+    meta_path.write_text(json.dumps(meta, indent=2))
 
 
 def _record_request(out: Path, exps: list[str], scale: str, seeds: int, version: str) -> list[int]:

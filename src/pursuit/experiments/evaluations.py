@@ -1,0 +1,210 @@
+"""The evaluation steps of a reproduction: pure evaluations of its finished run folders.
+
+Everything lands under ``OUT/eval/``; every step skips what is newer than the runs it was
+computed from, and reports only read these files::
+
+    eval/exp3/<run>.npz, .json   Table 5 start: each exp1 run's trajectory and metrics
+    eval/exp4/<run>.csv          exp1 runs on the paired test episodes (Table 6)
+    eval/exp5/<run>.csv          exp2 runs (Table 7)
+    eval/ablation/<run>.csv      the ablation and sensitivity runs, likewise
+    eval/readings/<run>.csv      the readings' exp1 runs, each in its own scenario
+    eval/robust/pursuers.csv     exp1 (and ablation) pursuers under test-time perturbation
+    eval/robust/evaders.csv      exp2 evaders, likewise
+    eval/crossplay/crossplay.csv exp1 pursuers and scripted players against exp2 evaders
+                                 and scripted players
+
+Paired episodes: episode k is the first episode of env index k under :data:`EVAL_SEED`, for
+every policy of every step.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from pursuit.experiments.grid import SCALE_SPECS, Cell, cells
+from pursuit.policies.scripted import SCRIPTED
+from pursuit.training.runs import DONE
+
+EVAL_SEED = 2021  # the paired test episodes: identical starts for every policy
+#: The trained cells each evaluation experiment reads, by training experiment.
+PAIRED = {"exp4": "exp1", "exp5": "exp2", "ablation": "ablation", "readings": "readings"}
+
+
+def finished(out: Path, cell_list: Sequence[Cell], seeds: Sequence[int]) -> list[tuple[Cell, Path]]:
+    """The (cell, run folder) of every finished run of ``cell_list`` × ``seeds``."""
+    runs = [(c, out / "runs" / c.name(s)) for c in cell_list for s in seeds]
+    return [(c, d) for c, d in runs if (d / DONE).is_file()]
+
+
+def stale(target: Path, run_dirs: Sequence[Path]) -> bool:
+    """``target`` is missing or older than one of the runs it is computed from."""
+    if not target.is_file():
+        return True
+    t = target.stat().st_mtime
+    return any((d / DONE).stat().st_mtime > t for d in run_dirs if (d / DONE).is_file())
+
+
+def steps(exps: Sequence[str], seeds: Sequence[int]) -> int:
+    """How many evaluation steps :func:`evaluate_all` takes (for the progress bar)."""
+    n = 0
+    for x in exps:
+        if x == "exp3":
+            n += len(cells("exp1")) * len(seeds)
+        elif x in PAIRED:
+            n += len(cells(PAIRED[x])) * len(seeds)
+        elif x in ("robust", "crossplay"):
+            n += 1
+    return n
+
+
+def evaluate_all(
+    out: Path,
+    exps: Sequence[str],
+    seeds: Sequence[int],
+    scale: str,
+    log: Callable[[str], None] = print,
+    tick: Callable[[], None] | None = None,
+) -> None:
+    """Every evaluation the requested experiments need (nothing trains here)."""
+    episodes = SCALE_SPECS[scale].eval_episodes
+    ticker = tick or (lambda: None)
+    if "exp3" in exps:
+        for cell, run_dir in _each(out, cells("exp1"), seeds, ticker):
+            _exp3(out, cell, run_dir, log)
+    for x in exps:
+        if x in PAIRED:
+            for _cell, run_dir in _each(out, cells(PAIRED[x]), seeds, ticker):
+                _paired(out / "eval" / x, run_dir, episodes, log)
+    if "robust" in exps:
+        robust(out, seeds, episodes, with_ablation="ablation" in exps, log=log)
+        ticker()
+    if "crossplay" in exps:
+        crossplay(out, seeds, episodes, log)
+        ticker()
+
+
+def _each(
+    out: Path, cell_list: Sequence[Cell], seeds: Sequence[int], tick: Callable[[], None]
+) -> Any:
+    """(cell, run folder) of every finished run, ticking once per run, finished or not."""
+    for c in cell_list:
+        for s in seeds:
+            tick()
+            run_dir = out / "runs" / c.name(s)
+            if (run_dir / DONE).is_file():
+                yield c, run_dir
+
+
+def _exp3(out: Path, cell: Cell, run_dir: Path, log: Callable[[str], None]) -> None:
+    from pursuit.policies.policy import load_policy
+    from pursuit.policies.rollout import rollout
+
+    target = out / "eval" / "exp3" / f"{run_dir.name}.npz"
+    if not stale(target, [run_dir]):
+        return
+    target.parent.mkdir(parents=True, exist_ok=True)
+    policy = load_policy(run_dir)
+    traj = rollout("exp3", policy.team("pursuer"), policy.team("evader"), seed=EVAL_SEED)
+    traj.save(target)
+    target.with_suffix(".json").write_text(
+        json.dumps({"run": run_dir.name, "metrics": traj.metrics}, indent=2)
+    )
+    log(f"  exp3: evaluated {run_dir.name}")
+
+
+def _paired(folder: Path, run_dir: Path, episodes: int, log: Callable[[str], None]) -> None:
+    """A run's own pursuers against its own evaders, in its own scenario, on the paired
+    episodes: one row per episode."""
+    import pandas as pd
+
+    from pursuit.experiments.players import one_torch_thread
+    from pursuit.policies.evaluate import play
+    from pursuit.policies.policy import load_policy
+
+    target = folder / f"{run_dir.name}.csv"
+    if not stale(target, [run_dir]):
+        return
+    folder.mkdir(parents=True, exist_ok=True)
+    policy = load_policy(run_dir)
+    with one_torch_thread():
+        rows = play(
+            policy.team("pursuer"), policy.team("evader"), policy.scenario, episodes, EVAL_SEED
+        )
+    pd.DataFrame(rows).to_csv(target, index=False)
+    log(f"  {folder.name}: evaluated {run_dir.name}")
+
+
+def robust_runs(out: Path, seeds: Sequence[int], with_ablation: bool) -> dict[str, list[Path]]:
+    """The runs of the robustness suite, by side: exp1 pursuers (and the ablation variants'
+    at their default strengths), exp2 evaders."""
+    pursuer_cells = cells("exp1")
+    if with_ablation:
+        names = {c.name(0) for c in pursuer_cells}
+        pursuer_cells += [c for c in cells("ablation") if not c.tag and c.name(0) not in names]
+    return {
+        "pursuers": [d for _, d in finished(out, pursuer_cells, seeds)],
+        "evaders": [d for _, d in finished(out, cells("exp2"), seeds)],
+    }
+
+
+def robust(
+    out: Path,
+    seeds: Sequence[int],
+    episodes: int,
+    with_ablation: bool = False,
+    log: Callable[[str], None] = print,
+) -> None:
+    """The default robustness suite (every family) on each side's runs, against their own
+    trained opponents."""
+    from pursuit.experiments.robustness import evaluate_robustness
+    from pursuit.experiments.robustness_view import write_robustness
+
+    folder = out / "eval" / "robust"
+    for side, runs in robust_runs(out, seeds, with_ablation).items():
+        target = folder / f"{side}.csv"
+        if not runs or (not stale(target, runs) and _same_runs(target, runs)):
+            continue
+        log(f"  robust: {side} of {len(runs)} runs under every perturbation family")
+        df = evaluate_robustness(runs, side=side, episodes=episodes, seed=EVAL_SEED, log=log)
+        write_robustness(df, folder, name=side)
+
+
+def _same_runs(target: Path, runs: Sequence[Path]) -> bool:
+    """The CSV was computed from exactly these runs (a reproduction may add seeds)."""
+    import pandas as pd
+
+    held = set(pd.read_csv(target, usecols=["run"])["run"].astype(str))
+    return held == {str(r) for r in runs}
+
+
+def crossplay(
+    out: Path, seeds: Sequence[int], episodes: int, log: Callable[[str], None] = print
+) -> None:
+    """Every exp1 pursuer policy and scripted player against every exp2 evader policy and
+    scripted player."""
+    from pursuit.experiments.crossplay import evaluate_crossplay, write_crossplay
+
+    pursuers = [d for _, d in finished(out, cells("exp1"), seeds)]
+    evaders = [d for _, d in finished(out, cells("exp2"), seeds)]
+    target = out / "eval" / "crossplay" / "crossplay.csv"
+    if not pursuers or not evaders:
+        return
+    if not stale(target, pursuers + evaders) and _crossplay_holds(target, pursuers, evaders):
+        return
+    log(f"  crossplay: {len(pursuers) + 4} pursuer players × {len(evaders) + 4} evader players")
+    players_p = [str(d) for d in pursuers] + list(SCRIPTED)
+    players_e = [str(d) for d in evaders] + list(SCRIPTED)
+    df = evaluate_crossplay(players_p, players_e, episodes=episodes, seed=EVAL_SEED)
+    write_crossplay(df, target.parent)
+
+
+def _crossplay_holds(target: Path, pursuers: Sequence[Path], evaders: Sequence[Path]) -> bool:
+    import pandas as pd
+
+    df = pd.read_csv(target, usecols=["pursuers", "evaders"])
+    want_p = {str(d) for d in pursuers} | set(SCRIPTED)
+    want_e = {str(d) for d in evaders} | set(SCRIPTED)
+    return set(df["pursuers"].astype(str)) == want_p and set(df["evaders"].astype(str)) == want_e

@@ -1,0 +1,323 @@
+"""The report's sections on the paper's robustness claim: robustness, cross-play, the ablation
+and the readings — pure functions of the files under ``OUT/eval`` (never evaluates).
+
+Every number is a mean over training seeds with a 95 % stratified-bootstrap interval over
+seeds, and every comparison of two algorithms is P(X > Y) over their seeds with its interval
+and verdict (:mod:`pursuit.experiments.stats`), as in the Claims table. Collision rates stand
+beside every success rate: the UAVs this game models should not fly into threat zones.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from pursuit.experiments import paper, stats
+from pursuit.experiments.grid import SENSITIVITY_EPS, SENSITIVITY_SIGMA, Cell, cells
+from pursuit.experiments.stats import fmt_ci
+
+LABEL = paper.LABELS
+#: (eval CSV column, heading, per-episode share → %) of a paired-evaluation table.
+EVAL_COLS = (
+    ("success", "Success rate of pursuers (%)", 100.0),
+    ("first_capture_step", "First capture (steps)", 1.0),
+    ("collided_pursuers", "Pursuer collision rate (%)", 100.0),
+    ("collided_evaders", "Evader collision rate (%)", 100.0),
+)
+PAPER_PAIRS = (("a2maddpg", "maddpg"), ("maddpg", "imddpg"), ("a2maddpg", "imddpg"))
+
+
+# ------------------------------------------------------------------ shared pieces
+def per_seed(
+    folder: Path, cell: Cell, seeds: Sequence[int], column: str, scale: float
+) -> list[float]:
+    """One value per seed with an evaluation: the mean of ``column`` over its episodes."""
+    vals = []
+    for s in seeds:
+        path = folder / f"{cell.name(s)}.csv"
+        if path.is_file():
+            x = pd.read_csv(path, usecols=[column])[column].to_numpy(np.float64)
+            vals.append(scale * float(np.nanmean(x)) if np.isfinite(x).any() else math.nan)
+    return vals
+
+
+def _cell_text(values: Sequence[float], digits: int = 1) -> str:
+    e = stats.estimates([values])[0]
+    return fmt_ci(e.mean, e.mean_lo, e.mean_hi, digits) + f" (n={e.n})" if e.n else "—"
+
+
+def _claim_rows(
+    pairs: Sequence[tuple[str, str, str]], values: dict[str, list[float]], higher: bool = True
+) -> list[str]:
+    """Table rows "what | X > Y | P(X > Y) [CI] | seeds | verdict" for (what, X, Y) pairs."""
+    sign = 1.0 if higher else -1.0
+    todo = [(w, x, y) for w, x, y in pairs if values.get(x) and values.get(y)]
+    imps = stats.improvements(
+        [(sign * np.asarray(values[x]), sign * np.asarray(values[y])) for _, x, y in todo]
+    )
+    rows = []
+    for (what, x, y), imp in zip(todo, imps):
+        p = fmt_ci(imp.p, imp.lo, imp.hi, 2)
+        rows.append(
+            f"| {what} | {LABEL.get(x, x)} > {LABEL.get(y, y)} | {p} | {imp.n_x} / {imp.n_y} | "
+            f"{'**' + imp.verdict + '**' if imp.verdict != 'inconclusive' else imp.verdict} |"
+        )
+    return rows
+
+
+CLAIM_HEAD = (
+    "| Measure | Comparison | P(X > Y) [95 % CI] | Seeds X / Y | Verdict |\n|---|---|---|---|---|"
+)
+
+
+def _verdicts(rows: Sequence[str]) -> dict[str, int]:
+    out = {"supported": 0, "contradicted": 0, "inconclusive": 0}
+    for r in rows:
+        for k in out:
+            if f"| **{k}** |" in r or f"| {k} |" in r:
+                out[k] += 1
+    return out
+
+
+# ------------------------------------------------------------------ robustness
+def robust_values(
+    df: pd.DataFrame, family: str, variant: str, level: float
+) -> dict[str, list[float]]:
+    """Per algorithm, the per-seed success rates of one perturbation level."""
+    sub = df[(df["family"] == family) & (df["variant"] == variant) & np.isclose(df["level"], level)]
+    return {a: g["success_rate"].astype(float).tolist() for a, g in sub.groupby("algorithm")}
+
+
+def robust_section(out: Path) -> str:
+    """The robustness tables and figures of each side, and the claims under perturbation."""
+    from pursuit.experiments.robustness_view import read_robustness, rebuild_robustness
+
+    folder = out / "eval" / "robust"
+    parts = []
+    for side in ("pursuers", "evaders"):
+        path = folder / f"{side}.csv"
+        if not path.is_file():
+            continue
+        rebuild_robustness(folder, name=side)
+        df = read_robustness(path)
+        higher = side == "pursuers"  # an evader is more robust when it is caught less
+        rows = []
+        for what, key in _robust_measures(df):
+            pairs = [(what, x, y) for x, y in PAPER_PAIRS]
+            rows += _claim_rows(pairs, robust_values(df, *key), higher)
+        count = _verdicts(rows)
+        parts.append(
+            f"\n### {side.capitalize()} under test-time perturbation\n\n"
+            f"Only the {side} are perturbed (except `shift`), against the opponents they trained "
+            f"with; success is the pursuers' capture rate ({'higher' if higher else 'lower'} is "
+            f"better for the {side}). Full tables: [eval/robust/{side}.md](eval/robust/{side}.md); "
+            f"CSV: [eval/robust/{side}.csv](eval/robust/{side}.csv).\n\n"
+            f"![robustness of the {side}](eval/robust/{side}.png)\n\n"
+            f"The paper's orderings, tested under each family's strongest level and under the "
+            f"worst attack at each ε ({count['supported']} supported, {count['contradicted']} "
+            f"contradicted, {count['inconclusive']} inconclusive):\n\n{CLAIM_HEAD}\n"
+            + "\n".join(rows)
+            + "\n"
+        )
+    if not parts:
+        return ""
+    return "\n## Robustness — policies under test-time perturbation\n" + "".join(parts)
+
+
+def _robust_measures(df: pd.DataFrame) -> list[tuple[str, tuple[str, str, float]]]:
+    """(label, (family, variant, level)): the clean policy, each family's strongest level,
+    and the worst attack at each ε > 0."""
+    out = [("clean", ("clean", "", 0.0))]
+    for (fam, var), g in df.groupby(["family", "variant"], sort=False):
+        if fam in ("clean", "attack_sample", "attack_pgd"):
+            continue
+        levels = sorted(set(g["level"].astype(float)))
+        if fam == "attack_worst":
+            out += [(f"worst attack, ε = {lv:g}", (fam, var, lv)) for lv in levels if lv > 0]
+        elif fam == "shift":
+            out += [(f"shift {var} = {lv:g}", (fam, var, lv)) for lv in levels]
+        elif levels:
+            out.append((f"{fam} {levels[-1]:g}", (fam, var, levels[-1])))
+    return out
+
+
+# ------------------------------------------------------------------ cross-play
+def crossplay_section(out: Path) -> str:
+    from pursuit.experiments.crossplay import read_crossplay, rebuild_crossplay
+
+    folder = out / "eval" / "crossplay"
+    path = folder / "crossplay.csv"
+    if not path.is_file():
+        return ""
+    rebuild_crossplay(folder)
+    df = read_crossplay(path)
+    md = (folder / "crossplay.md").read_text()
+    md = md.split("\n", 1)[1] if md.startswith("#") else md
+    rows = _crossplay_claims(df)
+    return (
+        "\n## Cross-play — who beats whom\n\nEvery pursuer policy (exp1 runs of every seed, "
+        "and the scripted players) against every evader policy (exp2 runs, scripted players), "
+        "on the same paired episodes. Training opponents were MADDPG: cross-play shows whether "
+        "a policy holds against opponents it never met. CSV: "
+        "[eval/crossplay/crossplay.csv](eval/crossplay/crossplay.csv).\n\n"
+        "![cross-play](eval/crossplay/crossplay.png)\n"
+        + md.replace("\n# ", "\n### ")
+        + "\nThe paper's orderings on the mean over all opponents (a pursuer seed's mean "
+        "success over every evader policy; an evader seed's mean escape over every pursuer "
+        f"policy):\n\n{CLAIM_HEAD}\n" + "\n".join(rows) + "\n"
+    )
+
+
+def _crossplay_claims(df: pd.DataFrame) -> list[str]:
+    rows = []
+    for side, sign, what in (
+        ("pursuers", 1.0, "pursuers' success, all opponents"),
+        ("evaders", -1.0, "evaders' escape, all opponents"),
+    ):
+        algo = f"{side}_algorithm"
+        learned = df[df[algo].isin(paper.ALGOS)] if algo in df else df.iloc[0:0]
+        values = {
+            a: (sign * g.groupby(side)["success_rate"].mean()).tolist()
+            for a, g in learned.groupby(algo)
+        }
+        rows += _claim_rows([(what, x, y) for x, y in PAPER_PAIRS], values)
+    return rows
+
+
+# ------------------------------------------------------------------ ablation
+def ablation_section(out: Path, seeds: Sequence[int]) -> str:
+    folder = out / "eval" / "ablation"
+    if not folder.is_dir():
+        return ""
+    base = [c for c in cells("ablation") if not c.tag]
+    lines = [
+        "| Variant | What it adds to MADDPG | "
+        + " | ".join(h for _, h, _ in EVAL_COLS)
+        + " | Worst attack, ε = 0.1: success (%) |",
+        "|---" * (3 + len(EVAL_COLS)) + "|",
+    ]
+    robust = _robust_frame(out)
+    clean: dict[str, list[float]] = {}
+    worst: dict[str, list[float]] = {}
+    from pursuit.algos.variants import VARIANTS
+
+    for c in base:
+        vals = [per_seed(folder, c, seeds, col, k) for col, _, k in EVAL_COLS]
+        clean[c.pursuers] = vals[0]
+        w = (
+            robust_values(robust, "attack_worst", "", 0.1).get(c.pursuers, [])
+            if robust is not None
+            else []
+        )
+        worst[c.pursuers] = [100.0 * v for v in w]
+        lines.append(
+            f"| {LABEL[c.pursuers]} | {VARIANTS[c.pursuers].summary} | "
+            + " | ".join(_cell_text(v) for v in vals)
+            + f" | {_cell_text(worst[c.pursuers]) if worst[c.pursuers] else '—'} |"
+        )
+    under = "success under the worst attack, ε = 0.1"
+    pairs = [(p, "maddpg") for p in ("a2maddpg-sa", "a2maddpg-al", "maddpg-noise", "a2maddpg")]
+    pairs.append(("a2maddpg-sa", "maddpg-noise"))
+    claim_rows = _claim_rows([("clean success", x, y) for x, y in pairs], clean)
+    claim_rows += _claim_rows([(under, x, y) for x, y in pairs], worst)
+    return (
+        "\n## Ablation — which part of A2-MADDPG does the work\n\nPursuers of each variant "
+        "against their own MADDPG evaders, on the paired test episodes; the worst-attack "
+        "column comes from the robustness suite (`eval/robust/pursuers.csv`). Each variant "
+        "differs from MADDPG only where its name says (tested bit for bit).\n\n"
+        + "\n".join(lines)
+        + f"\n\nEach part against MADDPG, and the state attack against plain noise of its "
+        f"scale:\n\n{CLAIM_HEAD}\n" + "\n".join(claim_rows) + "\n" + _sensitivity(out, seeds)
+    )
+
+
+def _robust_frame(out: Path) -> pd.DataFrame | None:
+    from pursuit.experiments.robustness_view import read_robustness
+
+    path = out / "eval" / "robust" / "pursuers.csv"
+    return read_robustness(path) if path.is_file() else None
+
+
+def _sensitivity(out: Path, seeds: Sequence[int]) -> str:
+    folder = out / "eval" / "ablation"
+    by_tag = {c.tag: c for c in cells("ablation")}
+    lines = []
+    for part, key, values, default, what in (
+        ("a2maddpg-al", "eps", SENSITIVITY_EPS, 0.01, "ε (adversarial step)"),
+        ("a2maddpg-sa", "sig", SENSITIVITY_SIGMA, 0.05, "σ_s (state attack noise)"),
+    ):
+        row = []
+        for v in sorted((*values, default)):
+            tag = "" if v == default else f"{key}{v:g}"
+            c = by_tag[tag] if tag else Cell(part, "maddpg")
+            row.append(f"{v:g}: {_cell_text(per_seed(folder, c, seeds, 'success', 100.0))}")
+        lines.append(f"- {LABEL[part]}, {what}: " + "; ".join(row))
+    return (
+        "\nSensitivity — the pursuers' success rate (%) of each part alone at other strengths "
+        "(the default in the middle):\n\n" + "\n".join(lines) + "\n"
+    )
+
+
+# ------------------------------------------------------------------ readings
+READING_TEXT = {
+    "": "docs/spec.md's defaults (fixed-length episodes, β3 = 1)",
+    "r-literal": "the paper's literal episode end (a capture or a collision ends it)",
+    "r-beta3": "β3 = 0.1 (the safety weight the spec raised to 1)",
+}
+
+
+def readings_section(out: Path, seeds: Sequence[int]) -> str:
+    if not (out / "eval" / "readings").is_dir():
+        return ""
+    blocks = []
+    for tag, text in READING_TEXT.items():
+        folder = out / "eval" / ("exp4" if not tag else "readings")
+        exp1 = [Cell(c.pursuers, c.evaders, tag) for c in cells("exp1")]
+        table = {
+            c.pursuers: [per_seed(folder, c, seeds, col, k) for col, _, k in EVAL_COLS]
+            for c in exp1
+        }
+        if not any(v[0] for v in table.values()):
+            continue
+        lines = [
+            "| Algorithm | " + " | ".join(h for _, h, _ in EVAL_COLS) + " |",
+            "|---" * (1 + len(EVAL_COLS)) + "|",
+        ]
+        lines += [
+            f"| {LABEL[a]} | " + " | ".join(_cell_text(v) for v in vals) + " |"
+            for a, vals in table.items()
+        ]
+        claim_rows = _claim_rows(
+            [("success rate", x, y) for x, y in PAPER_PAIRS], {a: v[0] for a, v in table.items()}
+        )
+        means = {a: float(np.nanmean(v[0])) if v[0] else math.nan for a, v in table.items()}
+        order = " > ".join(LABEL[a] for a in sorted(means, key=lambda a: -means[a]))
+        blocks.append(
+            f"\n### {text}\n\n" + "\n".join(lines) + f"\n\nOrdering of the means: {order} "
+            "(the paper: A2-MADDPG > MADDPG > IMDDPG).\n\n"
+            f"{CLAIM_HEAD}\n" + "\n".join(claim_rows) + "\n"
+        )
+    return (
+        "\n## Readings — does Table 6's ordering survive another reading of the paper?\n\n"
+        "Experiment 1 retrained and Experiment 4 re-evaluated under each reading the paper "
+        "leaves open; pursuers against their own MADDPG evaders in the reading's own world, "
+        "on the paired test episodes.\n" + "".join(blocks)
+    )
+
+
+def sections(out: Path, exps: Sequence[str], seeds: Sequence[int]) -> str:
+    """Every section of this module the reproduction's experiments call for."""
+    text = ""
+    if "robust" in exps:
+        text += robust_section(out)
+    if "crossplay" in exps:
+        text += crossplay_section(out)
+    if "ablation" in exps:
+        text += ablation_section(out, seeds)
+    if "readings" in exps:
+        text += readings_section(out, seeds)
+    return text
