@@ -8,7 +8,7 @@ DEMO_OUT  ?= demo-output
 PYTEST_ARGS ?=
 export OMP_NUM_THREADS ?= 2
 
-.PHONY: install test test-slow test-all demo check lint format bench bench-env bench-train clean
+.PHONY: install test test-slow test-all demo check lint format bench bench-env bench-train crosscheck clean
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -25,8 +25,13 @@ $(VENV)/.ray-installed: $(STAMP)
 	$(BIN)/python -m pip install -q -e '.[ray]'
 	touch $@
 
-test-slow: $(VENV)/.ray-installed  ## the slow tests (fault injection, memory, sweeps incl. Ray); CI runs them
-	$(BIN)/python -m pytest -m slow $(PYTEST_ARGS); rc=$$?; [ $$rc -eq 5 ] && exit 0; exit $$rc
+# The TorchRL/BenchMARL extras (torch pinned inside them); tests marked `torchrl` skip without.
+$(VENV)/.torchrl-installed: $(STAMP)
+	$(BIN)/python -m pip install -q -e '.[benchmarl]'
+	touch $@
+
+test-slow: $(VENV)/.ray-installed $(VENV)/.torchrl-installed  ## the slow tests (fault injection, memory, sweeps incl. Ray) and the TorchRL/BenchMARL ones; CI runs them
+	$(BIN)/python -m pytest -m "slow or torchrl" $(PYTEST_ARGS); rc=$$?; [ $$rc -eq 5 ] && exit 0; exit $$rc
 
 test-all: $(STAMP)
 	$(BIN)/python -m pytest $(PYTEST_ARGS)
@@ -35,12 +40,12 @@ demo: $(STAMP)  ## the main job on an embedded default; prints where its outputs
 	$(BIN)/pursuit demo --out $(DEMO_OUT)
 
 lint: $(STAMP)
-	$(BIN)/ruff check src tests benchmarks
-	$(BIN)/ruff format --check src tests benchmarks
+	$(BIN)/ruff check src tests benchmarks examples
+	$(BIN)/ruff format --check src tests benchmarks examples
 
 format: $(STAMP)
-	$(BIN)/ruff format src tests benchmarks
-	$(BIN)/ruff check --fix src tests benchmarks
+	$(BIN)/ruff format src tests benchmarks examples
+	$(BIN)/ruff check --fix src tests benchmarks examples
 
 check: lint $(STAMP)  ## ruff (lint + format check), mypy and the fast tests
 	$(BIN)/mypy
@@ -59,6 +64,9 @@ bench-env: $(BENCHVENV)/.installed
 
 bench-train: $(BENCHVENV)/.installed
 	$(BENCHVENV)/bin/python benchmarks/train_throughput.py
+
+crosscheck: $(BENCHVENV)/.installed  ## BenchMARL's MADDPG vs pursuit's on the paper game (docs/results/crosscheck.md)
+	$(BENCHVENV)/bin/python benchmarks/crosscheck.py
 
 clean:
 	rm -rf $(VENV) $(BENCHVENV) build dist src/*.egg-info .pytest_cache .mypy_cache .ruff_cache

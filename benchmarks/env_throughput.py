@@ -4,6 +4,11 @@ Measures agent-steps per second (= 4 agents x env-steps/s) with random continuou
 50-step episodes at E = 1, 64, 1024, 4096 parallel envs for:
 
 * ``pursuit``  -- ``pursuit.make_vec_env("paper", num_envs=E)``: 3 pursuers, 1 evader, 2 obstacles.
+* ``pursuit_torchrl`` -- ``pursuit.torchrl.make_env("paper", num_envs=E)``, the TorchRL env,
+  stepped as TorchRL's collectors do (actions set into the tensordict, ``step_and_maybe_reset``),
+  measured in one subprocess *paired* with the raw ``make_vec_env`` (``pursuit_raw_paired``):
+  each repetition times both, in alternating order, on the same pre-generated actions, and
+  ``ratio_torchrl_raw_E<E>`` is the median of the per-repetition ratios (TorchRL / raw).
 * ``mpe2``     -- PettingZoo MPE2 ``simple_tag_v3`` parallel API (3 adversaries, 1 good agent,
   2 obstacles). Not vectorised: it runs at E=1 only, and that E=1 figure is what the table and
   the ratios use for every E (marked as such).
@@ -60,7 +65,7 @@ NUM_PURSUERS = 3
 NUM_EVADERS = 1
 NUM_AGENTS = NUM_PURSUERS + NUM_EVADERS
 NUM_OBSTACLES = 2
-PEERS = ("pursuit", "mpe2", "vmas", "jaxmarl")
+PEERS = ("pursuit", "pursuit_torchrl", "mpe2", "vmas", "jaxmarl")
 RATIO_PEERS = ("mpe2", "vmas", "jaxmarl", "jaxmarl_scan")
 DEFAULT_SIZES = (1, 64, 1024, 4096)
 RESULT_TAG = "RESULT_JSON: "
@@ -181,6 +186,103 @@ def make_pursuit(num_envs: int, seed: int) -> tuple[Callable[[], Runner], dict[s
         return Runner(episode, info=info)
 
     return build, versions
+
+
+def make_pursuit_torchrl(
+    num_envs: int, seed: int, threads: int
+) -> tuple[Callable[[], Runner], dict[str, Any]]:
+    """pursuit's TorchRL env, stepped with ``step_and_maybe_reset`` on pre-made actions."""
+    import numpy as np
+
+    try:
+        import torch
+
+        import pursuit.torchrl as ptrl
+    except Exception as exc:
+        raise PeerUnavailable(
+            f"cannot import pursuit.torchrl ({type(exc).__name__}: {exc})"
+        ) from exc
+    if threads > 0:
+        torch.set_num_threads(threads)
+    rng = np.random.default_rng(seed)  # the same block as make_pursuit's
+    actions = rng.random((EPISODE_STEPS, num_envs, NUM_AGENTS, 2), dtype=np.float32)
+    actions *= 2.0
+    actions -= 1.0
+    block = [
+        (torch.from_numpy(a[:, :NUM_PURSUERS].copy()), torch.from_numpy(a[:, NUM_PURSUERS:].copy()))
+        for a in actions
+    ]
+    versions = {"torchrl": __import__("torchrl").__version__, "torch": torch.__version__}
+
+    def build() -> Runner:
+        env = ptrl.make_env("paper", num_envs=num_envs, seed=seed)
+        box = {"td": env.reset()}
+
+        def episode() -> None:
+            td = box["td"]
+            for a_p, a_e in block:
+                td.set(("pursuer", "action"), a_p)
+                td.set(("evader", "action"), a_e)
+                _, td = env.step_and_maybe_reset(td)
+            box["td"] = td
+
+        return Runner(episode, info={"max_steps": env.config.max_steps})
+
+    return build, versions
+
+
+def measure_paired(
+    runners: dict[str, Runner], num_envs: int, reps: int, rep_seconds: float, warmup: int
+) -> list[dict[str, Any]]:
+    """Time several runners in turns (order rotated each repetition), same episode count.
+
+    Returns one measurement per runner; each also holds the per-repetition ratios of every
+    runner's rate to the first runner's (``paired_ratio``)."""
+    load_start = os.getloadavg()[0]
+    names = list(runners)
+    for r in runners.values():
+        for _ in range(warmup):
+            r.episode()
+    t_episode = max(time_episodes(runners[n], 1) for n in names)
+    episodes = max(1, min(10_000, round(rep_seconds / max(t_episode, 1e-9))))
+    rates: dict[str, list[float]] = {n: [] for n in names}
+    for k in range(reps):
+        order = names[k % len(names) :] + names[: k % len(names)]
+        for n in order:
+            dt = time_episodes(runners[n], episodes)
+            rates[n].append(episodes * EPISODE_STEPS * num_envs * NUM_AGENTS / dt)
+    out = []
+    for n in names:
+        ratios = [a / b for a, b in zip(rates[n], rates[names[0]])]
+        out.append(
+            {
+                "name": n,
+                "agent_steps_per_s": statistics.median(rates[n]),
+                "min": min(rates[n]),
+                "max": max(rates[n]),
+                "reps": rates[n],
+                "env_steps_per_s": statistics.median(rates[n]) / NUM_AGENTS,
+                "episodes_per_rep": episodes,
+                "paired_ratio": statistics.median(ratios),
+                "paired_ratios": ratios,
+                "loadavg_1min": [load_start, os.getloadavg()[0]],
+                "warmup_episodes": warmup,
+                "env_info": runners[n].info,
+            }
+        )
+    return out
+
+
+def run_paired_torchrl(args: argparse.Namespace) -> list[dict[str, Any]]:
+    """Raw VecEnv and the TorchRL env at one E, paired repetitions in this process."""
+    build_raw, v_raw = make_pursuit(args.size, args.seed)
+    build_trl, v_trl = make_pursuit_torchrl(args.size, args.seed, args.threads)
+    runners = {"pursuit_raw_paired": build_raw(), "pursuit_torchrl": build_trl()}
+    warmup = args.warmup if args.warmup is not None else 2
+    ms = measure_paired(runners, args.size, args.reps, args.rep_seconds, warmup)
+    for m in ms:
+        m["versions"] = {**v_raw, **v_trl}
+    return ms
 
 
 def make_mpe2(num_envs: int, seed: int) -> tuple[Callable[[], Runner], dict[str, Any]]:
@@ -350,6 +452,11 @@ def run_worker(args: argparse.Namespace) -> dict[str, Any]:
     result: dict[str, Any] = {"peer": peer, "E": num_envs}
     try:
         modes: list[tuple[str, Callable[[], tuple[Callable[[], Runner], dict[str, Any]]]]]
+        if peer == "pursuit_torchrl":
+            result["measurements"] = run_paired_torchrl(args)
+            result["versions"] = result["measurements"][0]["versions"]
+            result["status"] = "ok"
+            return result
         if peer == "pursuit":
             modes = [("pursuit", lambda: make_pursuit(num_envs, args.seed))]
         elif peer == "mpe2":
@@ -566,17 +673,27 @@ def run_parent(args: argparse.Namespace) -> int:
                 rows.append({**mpe_rows[0], "E": num_envs, "measured_E": 1})
 
     def key(r: dict[str, Any]) -> tuple[int, int]:
-        order = ("pursuit", "mpe2", "vmas", "jaxmarl", "jaxmarl_scan")
+        order = (
+            "pursuit",
+            "pursuit_raw_paired",
+            "pursuit_torchrl",
+            "mpe2",
+            "vmas",
+            "jaxmarl",
+            "jaxmarl_scan",
+        )
         return (r["E"], order.index(r["peer"]))
 
     rows.sort(key=key)
     print()
     # Load from this benchmark alone is about --threads; more means other work ran alongside.
     busy_load = max(args.threads, 1) + 1.0
-    print(f"{'peer':<14}{'E':>6}  {'agent-steps/s':>14}  {'spread (min-max)':<20}{'note'}")
-    print("-" * 78)
+    print(f"{'peer':<20}{'E':>6}  {'agent-steps/s':>14}  {'spread (min-max)':<20}{'note'}")
+    print("-" * 84)
     for r in rows:
         note = "E=1 figure (not vectorised)" if r["measured_E"] != r["E"] else ""
+        if r["peer"] == "pursuit_torchrl":
+            note = f"x{r['paired_ratio']:.2f} the raw VecEnv (paired reps)"
         if r["peer"] == "pursuit":
             note = f"peak RSS {r['rss_abs_mb']:.0f} MB (+{r['rss_mb']:.0f} over baseline)"
             steps = r.get("env_info", {}).get("max_steps", EPISODE_STEPS)
@@ -587,7 +704,7 @@ def run_parent(args: argparse.Namespace) -> int:
             note += ("; " if note else "") + f"machine busy (load {load:.1f})"
         spread = f"{fmt_rate(r['min'])}-{fmt_rate(r['max'])}"
         print(
-            f"{r['peer']:<14}{r['E']:>6}  {fmt_rate(r['agent_steps_per_s']):>14}  "
+            f"{r['peer']:<20}{r['E']:>6}  {fmt_rate(r['agent_steps_per_s']):>14}  "
             f"{spread:<20}{note}"
         )
     print()
@@ -604,7 +721,11 @@ def run_parent(args: argparse.Namespace) -> int:
                 ratios[f"ratio_{peer}_E{num_envs}"] = (
                     ours["agent_steps_per_s"] / theirs["agent_steps_per_s"]
                 )
-    if not by.keys() & {("pursuit", e) for e in sizes}:
+    for num_envs in sizes:
+        trl = by.get(("pursuit_torchrl", num_envs))
+        if trl is not None:
+            ratios[f"ratio_torchrl_raw_E{num_envs}"] = trl["paired_ratio"]
+    if not ratios:
         print("pursuit was not measured: no ratios.")
     for name, value in ratios.items():
         print(f"{name}: {value:.3f}")

@@ -1,0 +1,10 @@
+defaults:
+  - pursuit_chase1v1_config
+  - _self_
+
+# pursuit's scenario preset "chase1v1" (src/pursuit/config/presets/chase1v1.toml), with these field
+# overrides, e.g. {num_pursuers: 2, num_evaders: 3} or {max_steps: 100}.
+overrides: {}
+# Multiply observations by pursuit.algos.learner.obs_scale (velocities / v_max, positions /
+# arena half-size, readings / L), as pursuit's own learners see them.
+scale_obs: true
