@@ -24,18 +24,22 @@ Not matchable (BenchMARL's design, kept as shipped):
   the critic's input is widened; losses, optimisers, targets, collector are BenchMARL's);
 * no target actor in BenchMARL (the TD target uses the current actors); pursuit has one;
 * gradient clipping over each group's parameters together (pursuit: per agent network);
-* no action regulariser (pursuit: 1e-3 x pre-tanh output squared, as openai/maddpg);
+* no action regulariser (pursuit: 1e-3 x pre-tanh output squared, as openai/maddpg):
+  ``--critic team-reg`` runs the stock critics with exactly that term added to the actor loss
+  (:class:`RegDDPGLoss`): the difference our diagnosis points to (the stock
+  actors saturate; see docs/results/crosscheck.md);
 * BenchMARL computes actor and critic losses on the same minibatch before either step, and
   updates after each 2,500-frame batch (pursuit: as each 100-step mark passes);
 * replay sampling and exploration noise come from different generators.
 
 Usage (in the benchmark venv, which has BenchMARL; pursuit installed editable there)::
 
-    .venv-bench/bin/python benchmarks/crosscheck.py                 # 3 seeds, both critics
+    .venv-bench/bin/python benchmarks/crosscheck.py                 # 3 seeds, 3 variants
     .venv-bench/bin/python benchmarks/crosscheck.py --tiny          # a minute: smoke check
 
 Outputs under ``--out`` (default ``bench-output/crosscheck``): pursuit run folders, BenchMARL
-actor weights, ``results.json`` and ``results.md`` (the table for docs/results/crosscheck.md).
+actor weights, ``results-<critics>-seeds<seeds>.json`` and ``.md`` (the table for
+docs/results/crosscheck.md).
 Existing results are reused: rerunning only trains what is missing.
 """
 
@@ -48,6 +52,7 @@ import platform
 import sys
 import time
 import warnings
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -62,10 +67,12 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from benchmarl.algorithms import MaddpgConfig  # noqa: E402
+from benchmarl.algorithms.maddpg import Maddpg  # noqa: E402
 from benchmarl.experiment import Experiment, ExperimentConfig  # noqa: E402
 from benchmarl.models.mlp import MlpConfig  # noqa: E402
 from tensordict import TensorDict  # noqa: E402
 from torchrl.envs.utils import ExplorationType, set_exploration_type  # noqa: E402
+from torchrl.objectives import DDPGLoss, ValueEstimators  # noqa: E402
 
 from pursuit.algos.learner import obs_scale  # noqa: E402
 from pursuit.benchmarl import PursuitTask  # noqa: E402
@@ -128,6 +135,55 @@ class WarmupMixin:
         return td
 
 
+ACTION_REG = 1e-3  # pursuit's learner.action_reg (openai/maddpg's)
+
+
+class RegDDPGLoss(DDPGLoss):  # type: ignore[misc]
+    """DDPGLoss whose actor loss adds pursuit's action regulariser, ``ACTION_REG`` x
+    mean(pre-tanh output^2) -- the one change of the ``team-reg`` variant."""
+
+    param_key: Any = None
+
+    def loss_actor(self, tensordict: Any) -> Any:
+        td = tensordict.select(*self.actor_in_keys, *self.value_exclusive_keys, strict=False)
+        td = td.detach()
+        with self.actor_network_params.to_module(self.actor_network):
+            td = self.actor_network(td)
+        with self._cached_detached_value_params.to_module(self.value_network):
+            td = self.value_network(td)
+        q = td.get(self.tensor_keys.state_action_value).squeeze(-1)
+        return -q.mean() + ACTION_REG * td.get(self.param_key).pow(2).mean(), {}
+
+
+class RegMaddpg(Maddpg):  # type: ignore[misc]
+    """BenchMARL's MADDPG (stock team critics) with :class:`RegDDPGLoss`."""
+
+    def _get_loss(self, group: str, policy_for_loss: Any, continuous: bool) -> Any:
+        loss = RegDDPGLoss(
+            actor_network=policy_for_loss,
+            value_network=self.get_value_module(group),
+            delay_value=self.delay_value,
+            loss_function=self.loss_function,
+        )
+        loss.param_key = (group, "param")
+        loss.set_keys(
+            state_action_value=(group, "state_action_value"),
+            reward=(group, "reward"),
+            priority=(group, "td_error"),
+            done=(group, "done"),
+            terminated=(group, "terminated"),
+        )
+        loss.make_value_estimator(ValueEstimators.TD0, gamma=self.experiment_config.gamma)
+        return loss, True
+
+
+@dataclass
+class RegMaddpgConfig(MaddpgConfig):  # type: ignore[misc]
+    @staticmethod
+    def associated_class() -> type:
+        return RegMaddpg
+
+
 def experiment_config(frames: int, out: Path, small: bool) -> ExperimentConfig:
     ec = ExperimentConfig.get_from_yaml()
     per_batch = NUM_ENVS * EPISODE_STEPS
@@ -172,15 +228,20 @@ def build_benchmarl(critic: str, seed: int, frames: int, out: Path, small: bool)
     """BenchMARL's MADDPG on ``pursuit/paper`` with the matched settings."""
     from _benchmarl_maddpg import AllAgentsExperiment, MaddpgAllAgentsConfig
 
+    kw = {
+        "share_param_critic": False,
+        "loss_function": "l2",
+        "delay_value": True,
+        "use_tanh_mapping": True,
+    }
     if critic == "team":
-        algo: Any = MaddpgConfig(
-            share_param_critic=False, loss_function="l2", delay_value=True, use_tanh_mapping=True
-        )
+        algo: Any = MaddpgConfig(**kw)
         base: type = Experiment
+    elif critic == "team-reg":
+        algo = RegMaddpgConfig(**kw)
+        base = Experiment
     else:
-        algo = MaddpgAllAgentsConfig(
-            share_param_critic=False, loss_function="l2", delay_value=True, use_tanh_mapping=True
-        )
+        algo = MaddpgAllAgentsConfig(**kw)
         base = AllAgentsExperiment
     cls = type(f"Warmup{base.__name__}", (WarmupMixin, base), {})
     cls.warmup = 1000 if small else BATCH * EPISODE_STEPS
@@ -253,16 +314,43 @@ def benchmarl_players(critic: str, seed: int, out: Path, small: bool) -> dict[st
 
 
 # ------------------------------------------------------------------ evaluation
+def probe_observations(eval_seed: int) -> dict[str, np.ndarray]:
+    """Observations to probe actors with: every 10th step of a 50-step random-action rollout
+    of 500 paper games (2,500 per agent slot)."""
+    from pursuit import make_vec_env
+
+    env = make_vec_env("paper", num_envs=500, seed=eval_seed + 1)
+    env.reset()
+    rng = np.random.default_rng(eval_seed)
+    pool: dict[str, list[np.ndarray]] = {g: [] for g in GROUPS}
+    for t in range(EPISODE_STEPS):
+        out = env.step(rng.uniform(-1, 1, (500, 4, 2)))
+        if t % 10 == 0:
+            for g in GROUPS:
+                pool[g].append(out.obs[g])
+    return {g: np.concatenate(v) for g, v in pool.items()}
+
+
+def saturation(teams: dict[str, Any], probe: dict[str, np.ndarray]) -> dict[str, float]:
+    """Share of action components with |a| > 0.99 (tanh saturated), per team."""
+    return {g: float(np.mean(np.abs(teams[g].act(probe[g])) > 0.99)) for g in GROUPS}
+
+
 def evaluate_pairs(
     seeds: list[int], critics: list[str], out: Path, episodes: int, eval_seed: int, small: bool
 ) -> list[dict[str, Any]]:
     cfg = load_scenario("paper")
+    probe = probe_observations(eval_seed)
     rows = []
     for seed in seeds:
         ours = load_policy(out / "pursuit" / f"seed{seed}")
         teams = {"pursuit": {g: ours.team(g) for g in GROUPS}}
         for critic in critics:
             teams[f"benchmarl-{critic}"] = benchmarl_players(critic, seed, out, small)
+        for name, t in teams.items():
+            sat = saturation(t, probe)
+            rows.append({"seed": seed, "saturation_of": name, **sat})
+            print(f"seed {seed}: {name:>15} share of saturated actions {sat}", flush=True)
         for p_name, p_teams in teams.items():
             for e_name, e_teams in teams.items():
                 m = play(p_teams["pursuer"], e_teams["evader"], cfg, episodes, eval_seed)
@@ -292,6 +380,7 @@ def evaluate_pairs(
 def pooled(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """Per pairing: pooled Wilson interval over seeds, and the per-seed rates."""
     out = []
+    rows = [r for r in rows if "pursuers" in r]
     keys = sorted({(r["pursuers"], r["evaders"]) for r in rows})
     for p, e in keys:
         sel = [r for r in rows if (r["pursuers"], r["evaders"]) == (p, e)]
@@ -346,7 +435,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--episodes", type=int, default=10_000, help="training episodes per run")
     ap.add_argument("--eval-episodes", type=int, default=1000)
     ap.add_argument("--eval-seed", type=int, default=10_000)
-    ap.add_argument("--critic", default="team,all", help="BenchMARL critics: team, all or both")
+    ap.add_argument(
+        "--critic",
+        default="team,all,team-reg",
+        help="BenchMARL variants, comma-separated: team (stock critics), all (critics over "
+        "every agent), team-reg (stock critics + pursuit's action regulariser)",
+    )
     ap.add_argument("--out", type=Path, default=ROOT / "bench-output" / "crosscheck")
     ap.add_argument("--tiny", action="store_true", help="smoke check: 1 seed, tiny budget")
     ap.add_argument("--threads", type=int, default=2, help="torch and env threads per process")
@@ -357,8 +451,8 @@ def main(argv: list[str] | None = None) -> int:
     os.environ["PURSUIT_NUM_THREADS"] = str(args.threads)
     seeds = [int(s) for s in args.seeds.split(",")]
     critics = [c for c in args.critic.split(",") if c]
-    if any(c not in ("team", "all") for c in critics):
-        ap.error(f"--critic: {args.critic!r}; allowed: team, all (comma-separated)")
+    if any(c not in ("team", "all", "team-reg") for c in critics):
+        ap.error(f"--critic: {args.critic!r}; allowed: team, all, team-reg (comma-separated)")
     if args.tiny:
         seeds, args.episodes, args.eval_episodes = seeds[:1], 100, 100
     out = args.out / ("tiny" if args.tiny else "")
@@ -387,13 +481,14 @@ def main(argv: list[str] | None = None) -> int:
         "platform": platform.platform(),
         "versions": {m.__name__: m.__version__ for m in (torch, np)},
     }
-    (out / "results.json").write_text(
+    stem = f"results-{'+'.join(critics) or 'pursuit'}-seeds{'+'.join(map(str, seeds))}"
+    (out / f"{stem}.json").write_text(
         json.dumps({"meta": meta, "timings": timings, "rows": rows, "summary": summary}, indent=1)
     )
     md = markdown(summary, timings)
-    (out / "results.md").write_text(md)
+    (out / f"{stem}.md").write_text(md)
     print(md)
-    print(f"results: {out / 'results.json'}, {out / 'results.md'}")
+    print(f"results: {out / stem}.json, .md")
     return 0
 
 
