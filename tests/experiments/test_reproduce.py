@@ -5,6 +5,7 @@ from pathlib import Path
 import numpy as np
 
 from pursuit.cli import main
+from pursuit.experiments import grid
 from pursuit.experiments.reproduce import reproduce
 
 FILES = [
@@ -13,7 +14,16 @@ FILES = [
     "exp3.md",
     "exp3.csv",
     *(f"fig{n}.{x}" for n in range(9, 14) for x in ("png", "pdf")),
+    "claims.md",
+    "claims.csv",
+    "profiles.png",
+    *(f"eval/robust/{side}.csv" for side in ("pursuers", "evaders")),
+    *(f"robust/{side}.{x}" for side in ("pursuers", "evaders") for x in ("md", "png", "pdf")),
+    "eval/crossplay/crossplay.csv",
+    "crossplay/crossplay.md",
+    "crossplay/crossplay.png",
 ]
+SECTIONS = ("## Claims", "## Robustness", "## Cross-play", "## Ablation", "## Readings")
 
 
 def test_reproduce_all_smoke_end_to_end_and_resume(tmp_path: Path) -> None:
@@ -37,8 +47,13 @@ def test_reproduce_all_smoke_end_to_end_and_resume(tmp_path: Path) -> None:
     )
     for name in FILES:
         assert (out / name).is_file(), name
+    text = (out / "report.md").read_text()
+    assert all(s in text for s in SECTIONS) and text.index("## Claims") < text.index("## Table")
     runs = sorted((out / "runs").iterdir())
-    assert len([r for r in runs if r.is_dir()]) == 5  # MADDPG vs MADDPG trained once
+    cells = {c.name(0) for x in ("exp1", "exp2", "ablation", "readings") for c in grid.cells(x)}
+    assert {r.name for r in runs if r.is_dir()} == cells  # shared cells trained once
+    assert len(list((out / "eval" / "ablation").glob("*.csv"))) == len(grid.cells("ablation"))
+    assert len(list((out / "eval" / "readings").glob("*.csv"))) == 6
     stamps = {
         p: p.stat().st_mtime_ns for r in runs if r.is_dir() for p in r.rglob("*") if p.is_file()
     }
@@ -91,12 +106,12 @@ def test_one_overall_bar_over_training_runs_then_evaluations(tmp_path: Path, mon
             progress({"name": s.name, "status": "done"})
         return SweepResult()
 
-    def evaluate_runs(out, exps, seeds, scale, log, tick=None):
-        for _ in range(rep.evaluations(exps, seeds)):
+    def evaluate_all(out, exps, seeds, scale, log, tick=None):
+        for _ in range(rep.evaluations.steps(exps, seeds)):
             tick()
 
     monkeypatch.setattr(rep, "run_sweep", sweep)
-    monkeypatch.setattr(rep, "evaluate_runs", evaluate_runs)
+    monkeypatch.setattr(rep.evaluations, "evaluate_all", evaluate_all)
     monkeypatch.setattr("pursuit.experiments.report.build_report", lambda out: out / "report.md")
 
     class Bar:
@@ -111,6 +126,9 @@ def test_one_overall_bar_over_training_runs_then_evaluations(tmp_path: Path, mon
 
     bar = Bar()
     reproduce(["all"], scale="smoke", seeds=2, out=tmp_path, progress=bar)
-    runs, evals = 5 * 2, 3 * 3 * 2  # 5 (pursuers, evaders) pairs; exp3-5 over 3 pairs each
-    assert rep.evaluations(rep.EXPERIMENTS, [0, 1]) == evals
+    cells = {c.name(0) for x in ("exp1", "exp2", "ablation", "readings") for c in grid.cells(x)}
+    runs = len(cells) * 2
+    # exp3-5 over 3 cells each, every ablation and readings cell, robust and crossplay once
+    evals = (3 * 3 + len(grid.cells("ablation")) + len(grid.cells("readings"))) * 2 + 2
+    assert rep.evaluations.steps(rep.EXPERIMENTS, [0, 1]) == evals
     assert bar.total == 5 + runs + evals and bar.n == runs + evals

@@ -26,7 +26,7 @@ from pursuit.config import ScenarioConfig
 from pursuit.errors import UsageError
 from pursuit.experiments import paper
 from pursuit.experiments.players import common_scenario, contenders, one_torch_thread, summary
-from pursuit.experiments.stats import bootstrap_ci, fmt_ci
+from pursuit.experiments.stats import fmt_ci, mean_intervals
 
 #: Columns of ``crossplay.csv``, in file order.
 COLUMNS = (
@@ -96,35 +96,40 @@ def evaluate_crossplay(
     return df.astype({"pursuers_seed": "Int64", "evaders_seed": "Int64"})
 
 
-def _seed_interval(g: pd.DataFrame, col: str) -> tuple[float, float, float]:
-    """Mean over a cell's pairs and a 95 % interval over training seeds.
+def _one_way(g: pd.DataFrame, col: str) -> list[list[float]]:
+    """A cell's rates averaged over one side's runs, for each side with several runs."""
+    out = []
+    for side in ("pursuers", "evaders"):
+        per = g.groupby(side, sort=False)[col].mean()
+        if len(per) > 1:
+            out.append(per.tolist())
+    return out
+
+
+def crossplay_matrix(df: pd.DataFrame) -> pd.DataFrame:
+    """Per (pursuer algorithm, evader algorithm): ``pairs``, the runs on each side, and each
+    rate's mean over the cell's pairs with a 95 % interval over seeds (``_lo``, ``_hi``).
 
     One side with several runs: the bootstrap over its runs (of the rates averaged over the
     other side's runs). Both sides: the pairs of a crossed design are not independent, so
     the wider of the two one-way intervals (over pursuer runs, over evader runs).
     """
-    mean = float(g[col].mean())
-    best: tuple[float, float] = (np.nan, np.nan)
-    for side in ("pursuers", "evaders"):
-        per = g.groupby(side, sort=False)[col].mean()
-        if len(per) > 1:
-            _, lo, hi = bootstrap_ci(per.tolist())
-            if np.isnan(best[0]) or hi - lo > best[1] - best[0]:
-                best = (lo, hi)
-    return mean, best[0], best[1]
-
-
-def crossplay_matrix(df: pd.DataFrame) -> pd.DataFrame:
-    """Per (pursuer algorithm, evader algorithm): ``pairs``, the runs on each side, and each
-    rate's mean over the cell's pairs with a 95 % interval over seeds (``_lo``, ``_hi``)."""
-    recs = []
+    recs, ways = [], []
     for (pa, ea), g in df.groupby(["pursuers_algorithm", "evaders_algorithm"], sort=False):
         rec: dict[str, Any] = {"pursuers_algorithm": pa, "evaders_algorithm": ea}
         rec |= {"pairs": len(g), "pursuer_runs": g["pursuers"].nunique()}
         rec["evader_runs"] = g["evaders"].nunique()
         for col in RATES:
-            rec[col], rec[f"{col}_lo"], rec[f"{col}_hi"] = _seed_interval(g, col)
+            rec[col] = float(g[col].mean())
+            ways.append(_one_way(g, col))
         recs.append(rec)
+    got = iter(mean_intervals([w for cell in ways for w in cell]))
+    cells = iter(ways)
+    for rec in recs:
+        for col in RATES:
+            lo_hi = [next(got)[1:] for _ in next(cells)]
+            lo, hi = max(lo_hi, key=lambda b: b[1] - b[0]) if lo_hi else (np.nan, np.nan)
+            rec[f"{col}_lo"], rec[f"{col}_hi"] = lo, hi
     return pd.DataFrame.from_records(recs)
 
 
@@ -136,10 +141,10 @@ def _ci(r: pd.Series, col: str, digits: int = 3) -> str:
     return fmt_ci(float(r[col]), float(r[f"{col}_lo"]), float(r[f"{col}_hi"]), digits)
 
 
-def crossplay_table(df: pd.DataFrame) -> str:
+def crossplay_table(df: pd.DataFrame, mat: pd.DataFrame | None = None) -> str:
     """``crossplay.md``: the per-algorithm matrix (success rate, then collision rates), and
-    every pair."""
-    mat = crossplay_matrix(df)
+    every pair. ``mat``: :func:`crossplay_matrix` of ``df``, if already computed."""
+    mat = crossplay_matrix(df) if mat is None else mat
     pa = list(dict.fromkeys(df["pursuers_algorithm"]))
     ea = list(dict.fromkeys(df["evaders_algorithm"]))
     n = int(df["episodes"].max()) if len(df) else 0
@@ -185,10 +190,10 @@ def crossplay_table(df: pd.DataFrame) -> str:
     return "\n".join(lines) + "\n"
 
 
-def crossplay_figure(df: pd.DataFrame) -> Figure:
+def crossplay_figure(df: pd.DataFrame, mat: pd.DataFrame | None = None) -> Figure:
     """Heat-map of the per-algorithm success-rate matrix, each cell annotated with its
-    mean [interval]; rows pursuers, columns evaders."""
-    mat = crossplay_matrix(df)
+    mean [interval]; rows pursuers, columns evaders. ``mat``: :func:`crossplay_matrix`."""
+    mat = crossplay_matrix(df) if mat is None else mat
     pa = list(dict.fromkeys(df["pursuers_algorithm"]))
     ea = list(dict.fromkeys(df["evaders_algorithm"]))
     grid = np.full((len(pa), len(ea)), np.nan)
@@ -244,6 +249,7 @@ def rebuild_crossplay(out: str | Path, name: str = "crossplay") -> list[Path]:
     out = Path(out)
     df = read_crossplay(out / f"{name}.csv")
     md, png = out / f"{name}.md", out / f"{name}.png"
-    md.write_text(crossplay_table(df))
-    crossplay_figure(df).savefig(png)
+    mat = crossplay_matrix(df)
+    md.write_text(crossplay_table(df, mat))
+    crossplay_figure(df, mat).savefig(png)
     return [md, png]

@@ -9,6 +9,7 @@ beside every success rate: the UAVs this game models should not fly into threat 
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from pathlib import Path
@@ -45,26 +46,39 @@ def per_seed(
     return vals
 
 
-def _cell_text(values: Sequence[float], digits: int = 1) -> str:
-    e = stats.estimates([values])[0]
-    return fmt_ci(e.mean, e.mean_lo, e.mean_hi, digits) + f" (n={e.n})" if e.n else "—"
+def _texts(cells: Sequence[Sequence[float]], digits: int = 1) -> list[str]:
+    """ "mean [lo, hi] (n=…)" of each cell's seeds, all in one bootstrap call."""
+    return [
+        fmt_ci(e.mean, e.mean_lo, e.mean_hi, digits) + f" (n={e.n})" if e.n else "—"
+        for e in stats.estimates(list(cells))
+    ]
 
 
-def _claim_rows(
+def _compare(
     pairs: Sequence[tuple[str, str, str]], values: dict[str, list[float]], higher: bool = True
-) -> list[str]:
-    """Table rows "what | X > Y | P(X > Y) [CI] | seeds | verdict" for (what, X, Y) pairs."""
+) -> list[tuple[str, str, str, stats.Improvement]]:
+    """(what, X, Y, P(X > Y)) for each (what, X, Y) whose two sides have seeds."""
     sign = 1.0 if higher else -1.0
     todo = [(w, x, y) for w, x, y in pairs if values.get(x) and values.get(y)]
     imps = stats.improvements(
         [(sign * np.asarray(values[x]), sign * np.asarray(values[y])) for _, x, y in todo]
     )
+    return [(w, x, y, imp) for (w, x, y), imp in zip(todo, imps)]
+
+
+def _p(imp: stats.Improvement) -> str:
+    text = f"{fmt_ci(imp.p, imp.lo, imp.hi, 2)} {imp.n_x}/{imp.n_y}"
+    return f"{text} **{imp.verdict}**" if imp.verdict != "inconclusive" else text
+
+
+def _rows(comparisons: Sequence[tuple[str, str, str, stats.Improvement]]) -> list[str]:
+    """Table rows "what | X > Y | P(X > Y) [CI] | seeds | verdict"."""
     rows = []
-    for (what, x, y), imp in zip(todo, imps):
-        p = fmt_ci(imp.p, imp.lo, imp.hi, 2)
+    for what, x, y, imp in comparisons:
+        v = f"**{imp.verdict}**" if imp.verdict != "inconclusive" else imp.verdict
         rows.append(
-            f"| {what} | {LABEL.get(x, x)} > {LABEL.get(y, y)} | {p} | {imp.n_x} / {imp.n_y} | "
-            f"{'**' + imp.verdict + '**' if imp.verdict != 'inconclusive' else imp.verdict} |"
+            f"| {what} | {LABEL.get(x, x)} > {LABEL.get(y, y)} | "
+            f"{fmt_ci(imp.p, imp.lo, imp.hi, 2)} | {imp.n_x} / {imp.n_y} | {v} |"
         )
     return rows
 
@@ -74,12 +88,29 @@ CLAIM_HEAD = (
 )
 
 
-def _verdicts(rows: Sequence[str]) -> dict[str, int]:
+@functools.lru_cache(maxsize=64)
+def _null_rate(n_x: int, n_y: int) -> float:
+    return stats.null_calibration(n_x, n_y).rate
+
+
+def calibration_note(comparisons: Sequence[tuple[str, str, str, stats.Improvement]]) -> str:
+    """What the verdicts can carry at these seed counts (see the Claims section)."""
+    counts = sorted({(c[3].n_x, c[3].n_y) for c in comparisons if min(c[3].n_x, c[3].n_y) > 1})
+    if not counts:
+        return ""
+    parts = [f"{nx} vs {ny} seeds: {100 * _null_rate(nx, ny):.1f} %" for nx, ny in counts]
+    return (
+        "Were the two algorithms of a comparison equally good, this share of such comparisons "
+        "would still get a verdict (a calibrated 95 % interval: 5 %) — "
+        + "; ".join(parts)
+        + ". Read a verdict at few seeds with that in mind.\n"
+    )
+
+
+def _verdicts(comparisons: Sequence[tuple[str, str, str, stats.Improvement]]) -> dict[str, int]:
     out = {"supported": 0, "contradicted": 0, "inconclusive": 0}
-    for r in rows:
-        for k in out:
-            if f"| **{k}** |" in r or f"| {k} |" in r:
-                out[k] += 1
+    for c in comparisons:
+        out[c[3].verdict] += 1
     return out
 
 
@@ -94,33 +125,50 @@ def robust_values(
 
 def robust_section(out: Path) -> str:
     """The robustness tables and figures of each side, and the claims under perturbation."""
-    from pursuit.experiments.robustness_view import read_robustness, rebuild_robustness
+    from pursuit.experiments.robustness_view import (
+        aggregate,
+        read_robustness,
+        robustness_figure,
+        robustness_table,
+    )
 
-    folder = out / "eval" / "robust"
+    folder, dest = out / "eval" / "robust", out / "robust"
     parts = []
     for side in ("pursuers", "evaders"):
         path = folder / f"{side}.csv"
         if not path.is_file():
             continue
-        rebuild_robustness(folder, name=side)
         df = read_robustness(path)
+        agg = aggregate(df)
+        dest.mkdir(exist_ok=True)
+        (dest / f"{side}.md").write_text(robustness_table(df, agg))
+        fig = robustness_figure(df, agg)
+        for ext in ("png", "pdf"):
+            fig.savefig(dest / f"{side}.{ext}")
         higher = side == "pursuers"  # an evader is more robust when it is caught less
-        rows = []
+        comps, lines = [], []
         for what, key in _robust_measures(df):
-            pairs = [(what, x, y) for x, y in PAPER_PAIRS]
-            rows += _claim_rows(pairs, robust_values(df, *key), higher)
-        count = _verdicts(rows)
+            got = _compare([(what, x, y) for x, y in PAPER_PAIRS], robust_values(df, *key), higher)
+            comps += got
+            by_pair = {(x, y): imp for _, x, y, imp in got}
+            cells_md = [_p(by_pair[p]) if p in by_pair else "—" for p in PAPER_PAIRS]
+            lines.append(f"| {what} | " + " | ".join(cells_md) + " |")
+        count = _verdicts(comps)
+        head = " | ".join(f"{LABEL[x]} > {LABEL[y]}" for x, y in PAPER_PAIRS)
         parts.append(
             f"\n### {side.capitalize()} under test-time perturbation\n\n"
             f"Only the {side} are perturbed (except `shift`), against the opponents they trained "
             f"with; success is the pursuers' capture rate ({'higher' if higher else 'lower'} is "
-            f"better for the {side}). Full tables: [eval/robust/{side}.md](eval/robust/{side}.md); "
+            f"better for the {side}). Full tables: [robust/{side}.md](robust/{side}.md); "
             f"CSV: [eval/robust/{side}.csv](eval/robust/{side}.csv).\n\n"
-            f"![robustness of the {side}](eval/robust/{side}.png)\n\n"
+            f"![robustness of the {side}](robust/{side}.png)\n\n"
             f"The paper's orderings, tested under each family's strongest level and under the "
-            f"worst attack at each ε ({count['supported']} supported, {count['contradicted']} "
-            f"contradicted, {count['inconclusive']} inconclusive):\n\n{CLAIM_HEAD}\n"
-            + "\n".join(rows)
+            f"worst attack at each ε: P(X > Y) [95 % CI] and the seeds of X/Y "
+            f"({count['supported']} supported, {count['contradicted']} contradicted, "
+            f"{count['inconclusive']} inconclusive). "
+            + calibration_note(comps)
+            + f"\n| Measure | {head} |\n|---|---|---|---|\n"
+            + "\n".join(lines)
             + "\n"
         )
     if not parts:
@@ -147,32 +195,49 @@ def _robust_measures(df: pd.DataFrame) -> list[tuple[str, tuple[str, str, float]
 
 # ------------------------------------------------------------------ cross-play
 def crossplay_section(out: Path) -> str:
-    from pursuit.experiments.crossplay import read_crossplay, rebuild_crossplay
+    from pursuit.experiments.crossplay import (
+        crossplay_figure,
+        crossplay_matrix,
+        crossplay_table,
+        read_crossplay,
+    )
 
-    folder = out / "eval" / "crossplay"
-    path = folder / "crossplay.csv"
+    path = out / "eval" / "crossplay" / "crossplay.csv"
     if not path.is_file():
         return ""
-    rebuild_crossplay(folder)
     df = read_crossplay(path)
-    md = (folder / "crossplay.md").read_text()
+    mat = crossplay_matrix(df)
+    md = crossplay_table(df, mat)
+    dest = out / "crossplay"
+    dest.mkdir(exist_ok=True)
+    (dest / "crossplay.md").write_text(md)
+    crossplay_figure(df, mat).savefig(dest / "crossplay.png")
     md = md.split("\n", 1)[1] if md.startswith("#") else md
-    rows = _crossplay_claims(df)
+    md = md.split("\n## Every pair")[0]  # the per-pair table stays in crossplay.md
+    comps = _crossplay_claims(df)
+    rows = [
+        f"| {w} | {LABEL.get(x, x)} > {LABEL.get(y, y)} | {_p(imp)} |" for w, x, y, imp in comps
+    ]
     return (
         "\n## Cross-play — who beats whom\n\nEvery pursuer policy (exp1 runs of every seed, "
         "and the scripted players) against every evader policy (exp2 runs, scripted players), "
         "on the same paired episodes. Training opponents were MADDPG: cross-play shows whether "
         "a policy holds against opponents it never met. CSV: "
         "[eval/crossplay/crossplay.csv](eval/crossplay/crossplay.csv).\n\n"
-        "![cross-play](eval/crossplay/crossplay.png)\n"
-        + md.replace("\n# ", "\n### ")
-        + "\nThe paper's orderings on the mean over all opponents (a pursuer seed's mean "
-        "success over every evader policy; an evader seed's mean escape over every pursuer "
-        f"policy):\n\n{CLAIM_HEAD}\n" + "\n".join(rows) + "\n"
+        "![cross-play](crossplay/crossplay.png)\n"
+        + md.replace("\n## ", "\n### ")
+        + "\nEvery pair: [crossplay/crossplay.md](crossplay/crossplay.md). The "
+        "paper's orderings on the mean over all opponents (a pursuer seed's mean success over "
+        "every evader policy; an evader seed's mean escape over every pursuer policy): P(X > Y) "
+        "[95 % CI] and the seeds of X/Y. "
+        + calibration_note(comps)
+        + "\n| Measure | Comparison | P(X > Y) |\n|---|---|---|\n"
+        + "\n".join(rows)
+        + "\n"
     )
 
 
-def _crossplay_claims(df: pd.DataFrame) -> list[str]:
+def _crossplay_claims(df: pd.DataFrame) -> list[tuple[str, str, str, stats.Improvement]]:
     rows = []
     for side, sign, what in (
         ("pursuers", 1.0, "pursuers' success, all opponents"),
@@ -184,7 +249,7 @@ def _crossplay_claims(df: pd.DataFrame) -> list[str]:
             a: (sign * g.groupby(side)["success_rate"].mean()).tolist()
             for a, g in learned.groupby(algo)
         }
-        rows += _claim_rows([(what, x, y) for x, y in PAPER_PAIRS], values)
+        rows += _compare([(what, x, y) for x, y in PAPER_PAIRS], values)
     return rows
 
 
@@ -200,38 +265,39 @@ def ablation_section(out: Path, seeds: Sequence[int]) -> str:
         + " | Worst attack, ε = 0.1: success (%) |",
         "|---" * (3 + len(EVAL_COLS)) + "|",
     ]
-    robust = _robust_frame(out)
-    clean: dict[str, list[float]] = {}
-    worst: dict[str, list[float]] = {}
     from pursuit.algos.variants import VARIANTS
 
+    robust = _robust_frame(out)
+    at = robust_values(robust, "attack_worst", "", 0.1) if robust is not None else {}
+    clean: dict[str, list[float]] = {}
+    worst: dict[str, list[float]] = {}
+    table = []
     for c in base:
         vals = [per_seed(folder, c, seeds, col, k) for col, _, k in EVAL_COLS]
         clean[c.pursuers] = vals[0]
-        w = (
-            robust_values(robust, "attack_worst", "", 0.1).get(c.pursuers, [])
-            if robust is not None
-            else []
-        )
-        worst[c.pursuers] = [100.0 * v for v in w]
-        lines.append(
-            f"| {LABEL[c.pursuers]} | {VARIANTS[c.pursuers].summary} | "
-            + " | ".join(_cell_text(v) for v in vals)
-            + f" | {_cell_text(worst[c.pursuers]) if worst[c.pursuers] else '—'} |"
-        )
+        worst[c.pursuers] = [100.0 * v for v in at.get(c.pursuers, [])]
+        table.append((c, [*vals, worst[c.pursuers]]))
+    texts = iter(_texts([v for _, vals in table for v in vals]))
+    for c, vals in table:
+        cells_md = " | ".join(next(texts) for _ in vals)
+        lines.append(f"| {LABEL[c.pursuers]} | {VARIANTS[c.pursuers].summary} | {cells_md} |")
     under = "success under the worst attack, ε = 0.1"
     pairs = [(p, "maddpg") for p in ("a2maddpg-sa", "a2maddpg-al", "maddpg-noise", "a2maddpg")]
     pairs.append(("a2maddpg-sa", "maddpg-noise"))
-    claim_rows = _claim_rows([("clean success", x, y) for x, y in pairs], clean)
-    claim_rows += _claim_rows([(under, x, y) for x, y in pairs], worst)
+    comps = _compare([("clean success", x, y) for x, y in pairs], clean)
+    comps += _compare([(under, x, y) for x, y in pairs], worst)
+    claim_rows = _rows(comps)
     return (
         "\n## Ablation — which part of A2-MADDPG does the work\n\nPursuers of each variant "
         "against their own MADDPG evaders, on the paired test episodes; the worst-attack "
-        "column comes from the robustness suite (`eval/robust/pursuers.csv`). Each variant "
-        "differs from MADDPG only where its name says (tested bit for bit).\n\n"
+        "column comes from the robustness suite ([robust/pursuers.md](robust/pursuers.md)). "
+        "Each variant differs from MADDPG only where its name says (tested bit for bit).\n\n"
         + "\n".join(lines)
-        + f"\n\nEach part against MADDPG, and the state attack against plain noise of its "
-        f"scale:\n\n{CLAIM_HEAD}\n" + "\n".join(claim_rows) + "\n" + _sensitivity(out, seeds)
+        + "\n\nEach part against MADDPG, and the state attack against plain noise of its "
+        f"scale. {calibration_note(comps)}\n{CLAIM_HEAD}\n"
+        + "\n".join(claim_rows)
+        + "\n"
+        + _sensitivity(out, seeds)
     )
 
 
@@ -250,11 +316,10 @@ def _sensitivity(out: Path, seeds: Sequence[int]) -> str:
         ("a2maddpg-al", "eps", SENSITIVITY_EPS, 0.01, "ε (adversarial step)"),
         ("a2maddpg-sa", "sig", SENSITIVITY_SIGMA, 0.05, "σ_s (state attack noise)"),
     ):
-        row = []
-        for v in sorted((*values, default)):
-            tag = "" if v == default else f"{key}{v:g}"
-            c = by_tag[tag] if tag else Cell(part, "maddpg")
-            row.append(f"{v:g}: {_cell_text(per_seed(folder, c, seeds, 'success', 100.0))}")
+        levels = sorted((*values, default))
+        runs = [by_tag[f"{key}{v:g}"] if v != default else Cell(part, "maddpg") for v in levels]
+        texts = _texts([per_seed(folder, c, seeds, "success", 100.0) for c in runs])
+        row = [f"{v:g}: {t}" for v, t in zip(levels, texts)]
         lines.append(f"- {LABEL[part]}, {what}: " + "; ".join(row))
     return (
         "\nSensitivity — the pursuers' success rate (%) of each part alone at other strengths "
@@ -287,19 +352,24 @@ def readings_section(out: Path, seeds: Sequence[int]) -> str:
             "| Algorithm | " + " | ".join(h for _, h, _ in EVAL_COLS) + " |",
             "|---" * (1 + len(EVAL_COLS)) + "|",
         ]
+        texts = iter(_texts([v for vals in table.values() for v in vals]))
         lines += [
-            f"| {LABEL[a]} | " + " | ".join(_cell_text(v) for v in vals) + " |"
+            f"| {LABEL[a]} | " + " | ".join(next(texts) for _ in vals) + " |"
             for a, vals in table.items()
         ]
-        claim_rows = _claim_rows(
+        comps = _compare(
             [("success rate", x, y) for x, y in PAPER_PAIRS], {a: v[0] for a, v in table.items()}
         )
+        claim_rows = _rows(comps)
         means = {a: float(np.nanmean(v[0])) if v[0] else math.nan for a, v in table.items()}
         order = " > ".join(LABEL[a] for a in sorted(means, key=lambda a: -means[a]))
         blocks.append(
             f"\n### {text}\n\n" + "\n".join(lines) + f"\n\nOrdering of the means: {order} "
-            "(the paper: A2-MADDPG > MADDPG > IMDDPG).\n\n"
-            f"{CLAIM_HEAD}\n" + "\n".join(claim_rows) + "\n"
+            "(the paper: A2-MADDPG > MADDPG > IMDDPG). "
+            + calibration_note(comps)
+            + f"\n{CLAIM_HEAD}\n"
+            + "\n".join(claim_rows)
+            + "\n"
         )
     return (
         "\n## Readings — does Table 6's ordering survive another reading of the paper?\n\n"

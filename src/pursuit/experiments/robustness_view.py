@@ -1,7 +1,7 @@
 """``robustness.md`` and ``robustness.png``/``.pdf``: pure functions of ``robustness.csv``.
 
 Every number is a mean over the training seeds of one algorithm with a 95 % interval over
-seeds (:func:`pursuit.experiments.stats.bootstrap_ci`; none with one seed).
+seeds (:func:`pursuit.experiments.stats.mean_intervals`; none with one seed).
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from matplotlib.figure import Figure
 from pursuit.experiments import paper
 from pursuit.experiments.figures import COLORS
 from pursuit.experiments.robustness import COLUMNS, FAMILIES
-from pursuit.experiments.stats import bootstrap_ci, fmt_ci
+from pursuit.experiments.stats import fmt_ci, mean_intervals
 
 #: Panel order: the families, the worst attack right after the attacks.
 ORDER = (*FAMILIES[:6], "attack_worst", "shift")
@@ -63,17 +63,20 @@ def read_robustness(path: str | Path) -> pd.DataFrame:
 def aggregate(df: pd.DataFrame) -> pd.DataFrame:
     """Per (family, variant, level, algorithm): ``seeds`` and, for each aggregated metric,
     its mean over seeds and the interval (``<metric>``, ``_lo``, ``_hi``)."""
-    recs = []
+    recs, cells = [], []
     for (fam, var, lvl, algo), g in df.groupby(
         ["family", "variant", "level", "algorithm"], sort=False
     ):
         rec = {"family": fam, "variant": var, "level": lvl, "algorithm": algo, "seeds": len(g)}
-        for m in AGGREGATED:
-            rec[m], rec[f"{m}_lo"], rec[f"{m}_hi"] = bootstrap_ci(g[m].tolist())
+        cells += [g[m].tolist() for m in AGGREGATED]
         if fam == "attack_worst":
             counts = g["worst_of"].value_counts()
             rec["worst_of"] = ", ".join(f"{k} ×{v}" for k, v in counts.items())
         recs.append(rec)
+    got = iter(mean_intervals(cells))
+    for rec in recs:
+        for m in AGGREGATED:
+            rec[m], rec[f"{m}_lo"], rec[f"{m}_hi"] = next(got)
     return pd.DataFrame.from_records(recs)
 
 
@@ -95,9 +98,10 @@ def _cell(r: pd.Series, m: str, digits: int = 3) -> str:
     return fmt_ci(r[m], r[f"{m}_lo"], r[f"{m}_hi"], digits)
 
 
-def robustness_table(df: pd.DataFrame) -> str:
-    """``robustness.md``: the clean reference, then a table per family (and variant)."""
-    agg = aggregate(df)
+def robustness_table(df: pd.DataFrame, agg: pd.DataFrame | None = None) -> str:
+    """``robustness.md``: the clean reference, then a table per family (and variant);
+    ``agg``: :func:`aggregate` of ``df``, if already computed."""
+    agg = aggregate(df) if agg is None else agg
     side = str(df["side"].iloc[0]) if len(df) else "?"
     opp = ", ".join(dict.fromkeys(df["opponent"]))
     lines = [
@@ -174,10 +178,10 @@ def _panel(ax: Axes, agg: pd.DataFrame, clean: pd.DataFrame, fam: str, var: str)
     ax.tick_params(labelsize=7)
 
 
-def robustness_figure(df: pd.DataFrame) -> Figure:
+def robustness_figure(df: pd.DataFrame, agg: pd.DataFrame | None = None) -> Figure:
     """Success rate against level, a panel per family (and variant), a line per algorithm
     (mean over seeds, 95 % band over seeds); dashed: each algorithm's clean success rate."""
-    agg = aggregate(df)
+    agg = aggregate(df) if agg is None else agg
     clean = agg[agg["family"] == "clean"]
     shown = [p for p in panels(df) if p[0] != "clean"] or [("clean", "")]
     cols = min(4, len(shown))
@@ -210,8 +214,9 @@ def rebuild_robustness(out: str | Path, name: str = "robustness") -> list[Path]:
     out = Path(out)
     df = read_robustness(out / f"{name}.csv")
     paths = [out / f"{name}.md", out / f"{name}.png", out / f"{name}.pdf"]
-    paths[0].write_text(robustness_table(df))
-    fig = robustness_figure(df)
+    agg = aggregate(df)
+    paths[0].write_text(robustness_table(df, agg))
+    fig = robustness_figure(df, agg)
     for p in paths[1:]:
         fig.savefig(p)
     return paths

@@ -153,6 +153,14 @@ def bootstrap_ci(
     return e.mean, e.mean_lo, e.mean_hi
 
 
+def mean_intervals(
+    cells: Sequence[Scores], n_boot: int = REPS, level: float = LEVEL, seed: int = 0
+) -> list[tuple[float, float, float]]:
+    """:func:`bootstrap_ci` of many cells at once — one rliable call per seed count rather
+    than one per cell (a robustness table holds hundreds)."""
+    return [(e.mean, e.mean_lo, e.mean_hi) for e in estimates(cells, n_boot, level, seed)]
+
+
 def iqm(values: Scores) -> float:
     """rliable's interquartile mean of the finite values (NaN without any)."""
     from rliable import metrics as rlm
