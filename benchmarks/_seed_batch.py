@@ -42,7 +42,9 @@ def _warm(step: Any, update: Any, buffer_len: Any, warmup: int) -> None:
 class Contender:
     """One trainer (single or batch) past its warm-up, with ``collect()`` and ``round()``."""
 
-    def __init__(self, pursuers: str, k: int, threads: int, root: Path) -> None:
+    def __init__(
+        self, pursuers: str, k: int, threads: int, root: Path, chunk: int | None = None
+    ) -> None:
         from pursuit.training.batch import BatchTrainer
         from pursuit.training.train import Trainer
 
@@ -54,9 +56,8 @@ class Contender:
             self.buffer_len = lambda: len(t.buffer)
             self._close = t.close
         else:
-            b = BatchTrainer(
-                run, [(s, root / f"b{k}-{pursuers}-{s}") for s in range(k)], progress=False
-            )
+            members = [(s, root / f"b{k}-{pursuers}-{s}") for s in range(k)]
+            b = BatchTrainer(run, members, progress=False, chunk=chunk)
             self.collect, self.update = b.collect, b.update
             self.buffer_len = lambda: len(b.members[0].trainer.buffer)
             self._close = b.close
@@ -84,44 +85,42 @@ def measure(
     reps: int = 5,
     steps: int = 40,
     rounds: int = 10,
+    chunks: tuple[int | None, ...] = (None,),
 ) -> dict[str, Any]:
-    """Per pursuer algorithm: medians of t_collect and t_round, single vs batch of ``k``,
-    interleaved; the paper-scale estimates and the per-seed ratio."""
+    """Per pursuer algorithm: medians of t_collect and t_round, single vs batches of ``k``
+    (one per entry of ``chunks``: members per update round, ``None`` = the default),
+    interleaved in an order reversed every repetition; the paper-scale estimates and the
+    per-seed ratio single / batch for each chunking."""
     import torch
 
     torch.set_flush_denormal(True)
     out: dict[str, Any] = {}
     with tempfile.TemporaryDirectory() as tmp:
         for p in pairs:
-            single, batch = Contender(p, 1, threads, Path(tmp)), Contender(p, k, threads, Path(tmp))
-            rows: dict[str, list[float]] = {
-                "single_collect": [],
-                "single_round": [],
-                "batch_collect": [],
-                "batch_round": [],
-                "ratio": [],
-            }
+            cs: dict[str, Contender] = {"single": Contender(p, 1, threads, Path(tmp))}
+            for ch in chunks:
+                name = f"batch_chunk{'default' if ch is None else ch}"
+                cs[name] = Contender(p, k, threads, Path(tmp) / name, chunk=ch)
+            rows: dict[str, list[float]] = {}
             for rep in range(reps):
-                order = [("single", single), ("batch", batch)][:: 1 if rep % 2 == 0 else -1]
-                got: dict[str, float] = {}
+                order = list(cs.items())[:: 1 if rep % 2 == 0 else -1]
+                per_seed: dict[str, float] = {}
                 for name, c in order:
-                    got[f"{name}_collect"] = c.time_collect(steps)
-                    got[f"{name}_round"] = c.time_round(rounds)
-                t_single = S_VEC * got["single_collect"] + U_ROUNDS * got["single_round"]
-                t_batch = S_VEC * got["batch_collect"] + U_ROUNDS * got["batch_round"]
-                for key, v in got.items():
-                    rows[key].append(v)
-                rows["ratio"].append(t_single / (t_batch / k))
-            single.close()
-            batch.close()
-            med = {key: float(np.median(v)) for key, v in rows.items()}
-            med["single_s_per_seed"] = (
-                S_VEC * med["single_collect"] + U_ROUNDS * med["single_round"]
-            )
-            med["batch_s_per_seed"] = (
-                S_VEC * med["batch_collect"] + U_ROUNDS * med["batch_round"]
-            ) / k
-            med["ratio_spread"] = (float(min(rows["ratio"])), float(max(rows["ratio"])))
+                    n_r = rounds if c.k == 1 else max(2, 3 * rounds // c.k)
+                    t_c, t_r = c.time_collect(steps), c.time_round(n_r)
+                    rows.setdefault(f"{name}_collect", []).append(t_c)
+                    rows.setdefault(f"{name}_round", []).append(t_r)
+                    per_seed[name] = (S_VEC * t_c + U_ROUNDS * t_r) / c.k
+                for name, v in per_seed.items():
+                    rows.setdefault(f"{name}_s_per_seed", []).append(v)
+                    if name != "single":
+                        rows.setdefault(f"ratio_{name}", []).append(per_seed["single"] / v)
+            for c in cs.values():
+                c.close()
+            med: dict[str, Any] = {key: float(np.median(v)) for key, v in rows.items()}
+            for key, v in rows.items():
+                if key.startswith("ratio_"):
+                    med[f"{key}_spread"] = (float(min(v)), float(max(v)))
             out[p] = med
     torch.set_flush_denormal(False)
     return out
@@ -136,11 +135,16 @@ if __name__ == "__main__":
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--reps", type=int, default=5)
     ap.add_argument("--pairs", default="maddpg,a2maddpg")
+    ap.add_argument("--chunks", default="default", help="comma list: default or members/round")
     a = ap.parse_args()
-    res = measure(tuple(a.pairs.split(",")), a.k, a.threads, a.reps)
+    chunks = tuple(None if c == "default" else int(c) for c in a.chunks.split(","))
+    res = measure(tuple(a.pairs.split(",")), a.k, a.threads, a.reps, chunks=chunks)
     print(json.dumps(res, indent=1))
     for p, r in res.items():
-        print(
-            f"{p}: single {r['single_s_per_seed']:.0f} s/seed, batch K={a.k} "
-            f"{r['batch_s_per_seed']:.0f} s/seed, ratio {r['ratio']:.2f}"
-        )
+        for key in r:
+            if key.startswith("ratio_") and not key.endswith("_spread"):
+                name = key.removeprefix("ratio_")
+                print(
+                    f"{p}: single {r['single_s_per_seed']:.0f} s/seed, {name} K={a.k} "
+                    f"{r[f'{name}_s_per_seed']:.0f} s/seed, ratio {r[key]:.2f}"
+                )

@@ -44,6 +44,15 @@ gamma 0.95, tau 0.01, gradient-norm clip 0.5):
    rounds: ``T = S * t_collect + U * (t_round + t_sample)`` per algorithm, from the measured
    per-env-step collection cost (64 envs) and per-round costs.
 
+4. **Seed batches** (``--seed-batch K``, default 10; ``benchmarks/_seed_batch.py``): the
+   per-seed cost of a paper-scale run trained as one ``BatchTrainer`` of K seeds against one
+   ``Trainer`` alone, for MADDPG and A2-MADDPG pursuers vs MADDPG evaders at the paper's
+   schedule (50 envs per seed): ``(S_vec * t_collect + U * t_round) / K`` from interleaved
+   timings of collection steps and update rounds past each trainer's warm-up, with the default
+   number of members per update round (``pursuit.algos.stack.CPU_CHUNK`` on a CPU) and with
+   all K in one round. ``ratio_seed_single_over_batch<K>_*`` > 1 means the batch is cheaper
+   per seed.
+
 Fairness rules:
 
 * Everything runs in this one process with the same torch intra-op thread count for every
@@ -660,6 +669,13 @@ def main(argv: list[str] | None = None) -> int:
         help="leave glibc's allocator at its defaults (default: freed memory kept for every "
         "contender, as a pursuit Learner does)",
     )
+    ap.add_argument(
+        "--seed-batch",
+        type=int,
+        default=10,
+        metavar="K",
+        help="also time a batch of K seeds against single runs (0: skip; default 10)",
+    )
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT, help="JSON output path")
     args = ap.parse_args(argv)
     if args.no_malloc_tuning:  # before pursuit is imported; read by retain_freed_memory
@@ -895,6 +911,33 @@ def main(argv: list[str] | None = None) -> int:
                 close()
         shutil.rmtree(tmp, ignore_errors=True)
 
+    # ---------------------------------------------------------------- 4. seed batches (ahead of 3)
+    seed_batch: dict[str, Any] = {}
+    if args.seed_batch > 1:
+        t_phase = clock()
+        sys.path.insert(0, str(Path(__file__).resolve().parent))
+        from _seed_batch import measure as measure_seed_batch
+
+        k = args.seed_batch
+        pairs = ("maddpg",) if args.quick else ("maddpg", "a2maddpg")
+        seed_batch = measure_seed_batch(
+            pairs, k, args.threads, reps=3 if args.quick else 5, chunks=(None, k)
+        )
+        torch.set_flush_denormal(flush)
+        for p_name, r in seed_batch.items():
+            for key in ("single", "batch_chunkdefault", f"batch_chunk{k}"):
+                label = {
+                    "single": "one seed alone",
+                    "batch_chunkdefault": f"batch of {k}, default members per round",
+                    f"batch_chunk{k}": f"batch of {k}, all {k} members in one round",
+                }[key]
+                S[f"seed_{p_name}_{key}"] = Series(
+                    f"paper-scale run per seed, {p_name} pursuers: {label} (estimate)",
+                    "s",
+                    [r[f"{key}_s_per_seed"]],
+                )
+        phase_s["seed batches"] = clock() - t_phase
+
     # ---------------------------------------------------------------- 3. paper-scale estimate
     t_sample = S["sample"].median / 1e3
     est: dict[str, dict[str, float]] = {}
@@ -928,7 +971,7 @@ def main(argv: list[str] | None = None) -> int:
         "round_bm_all", "round_bm_all_shipped", "round_bm_team", "floor", *PROBES,
         "e2e_maddpg", "e2e_round_maddpg", "e2e_bm", "e2e_round_bm", "e2e_collect_maddpg",
         "e2e_collect_a2maddpg", "paper_maddpg", "paper_a2maddpg", "paper_maddpg_e2e",
-        "paper_bm_e2e",
+        "paper_bm_e2e", *[kk for kk in S if kk.startswith("seed_")],
     ]  # fmt: skip
     print_table([S[kk] for kk in order if kk in S])
 
@@ -1016,6 +1059,13 @@ def main(argv: list[str] | None = None) -> int:
         "ratio_e2e_maddpg_over_benchmarl": paired(S["e2e_maddpg"], S.get("e2e_bm")),
         "ratio_paper_a2maddpg_over_maddpg": est["a2maddpg"]["total_h"] / est["maddpg"]["total_h"],
     }
+    for p_name, r in seed_batch.items():
+        ratios[f"ratio_seed_single_over_batch{args.seed_batch}_{p_name}"] = r[
+            "ratio_batch_chunkdefault"
+        ]
+        ratios[f"ratio_seed_single_over_batch{args.seed_batch}_one_round_{p_name}"] = r[
+            f"ratio_batch_chunk{args.seed_batch}"
+        ]
     out = {
         "benchmark": "train_throughput",
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
@@ -1074,6 +1124,11 @@ def main(argv: list[str] | None = None) -> int:
             "round_maddpg_over_floor": ratio(med["round_maddpg"], floor_ms),
             "round_a2maddpg_over_maddpg": ratio(med["round_a2maddpg"], med["round_maddpg"]),
             "e2e_maddpg_over_benchmarl": ratio(med["e2e_maddpg"], med.get("e2e_bm")),
+        },
+        "seed_batches": {
+            "k": args.seed_batch,
+            "formula": "per seed = (50,000 * t_collect + 25,000 * t_round) / K",
+            "results": seed_batch,
         },
         "phase_seconds": phase_s,
         "e2e_updates_per_rep": e2e_updates,

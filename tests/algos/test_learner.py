@@ -220,3 +220,30 @@ def test_the_learner_clips_every_gradient_it_applies(
             assert 0.49 < float(per.max()) <= 0.5 + 1e-4, k
         else:
             torch.testing.assert_close(total, torch.full_like(total, 0.5), rtol=1e-4, atol=0)
+
+
+def test_adam_steps_equal_the_optimisers_own_steps() -> None:
+    """One fused-Adam call over several optimisers' tensors is each optimiser's step()."""
+    from pursuit.algos.learner import _adam, adam_steps
+
+    gen = torch.Generator().manual_seed(0)
+    shapes = [(4, 64, 68), (4, 64), (4, 1, 64), (4, 1)]
+    a = [torch.randn(s, generator=gen) for s in shapes]
+    b = [t.clone() for t in a]
+    opts_a, opts_b = (
+        [_adam(a[:2], 0.01), _adam(a[2:], 0.02)],
+        [_adam(b[:2], 0.01), _adam(b[2:], 0.02)],
+    )
+    for _ in range(3):
+        grads = [torch.randn(s, generator=gen) for s in shapes]
+        for opt, ps, gs in zip(opts_a, (a[:2], a[2:]), (grads[:2], grads[2:])):
+            for p, g in zip(ps, gs):
+                p.grad = g.clone()
+            opt.step()
+        adam_steps([(opts_b[0], b[:2], grads[:2]), (opts_b[1], b[2:], grads[2:])])
+    for x, y in zip(a, b):
+        assert torch.equal(x, y)
+    for oa, ob in zip(opts_a, opts_b):
+        for pa, pb in zip(oa.param_groups[0]["params"], ob.param_groups[0]["params"]):
+            for key in ("exp_avg", "exp_avg_sq", "step"):
+                assert torch.equal(oa.state[pa][key], ob.state[pb][key])

@@ -57,13 +57,16 @@ def _batch(seed: int, b: int = 48) -> dict[str, np.ndarray]:
 
 @pytest.mark.parametrize("pair", PAIRS, ids="-".join)
 @pytest.mark.parametrize("net", ["paper", "layernorm-tanh"])
+@pytest.mark.parametrize("chunk", [3, 2])
 def test_a_stack_acts_and_learns_exactly_as_its_members_alone(
-    pair: tuple[str, str], net: str
+    pair: tuple[str, str], net: str, chunk: int | None
 ) -> None:
+    """``chunk=2`` over 3 members: the round runs over members {0, 1} then {2}; 3: all at once."""
     opts = {} if net == "paper" else {"layer_norm": True, "activation": "tanh"}
     run = _run(*pair, **opts)
     alone = [Learner(run, seed=s) for s in SEEDS]
-    stack = MemberStack([Learner(run, seed=s) for s in SEEDS])
+    stack = MemberStack([Learner(run, seed=s) for s in SEEDS], chunk=chunk)
+    assert len(stack.chunks) == (1 if chunk == 3 else 2)
     e = 7
     for step in range(3):
         obs = [_obs(run, e, 10 * step + k) for k in range(len(SEEDS))]

@@ -87,14 +87,61 @@ def _adam(params: list[torch.Tensor], lr: float) -> torch.optim.Optimizer:
     return opt
 
 
-def _step(
-    opt: torch.optim.Optimizer, params: list[torch.Tensor], grads: list[torch.Tensor]
-) -> None:
-    for p, g in zip(params, grads):
-        p.grad = g
-    opt.step()
-    for p in params:
-        p.grad = None
+def adam_steps(steps: Sequence[tuple[Any, Sequence[torch.Tensor], Sequence[torch.Tensor]]]) -> None:
+    """Adam steps of several optimisers at once: (optimiser, its tensors, their gradients).
+
+    Fused optimisers (CPU, CUDA) are stepped by one call of torch's fused Adam kernel over all
+    their tensors — the kernel treats each tensor on its own, exactly as ``opt.step()`` would
+    (the same kernel and arguments; ``tests/algos/test_learner.py`` holds them equal), without
+    ``step()``'s per-call wrapper, which costs ~0.2 ms each. Other optimisers ``step()``.
+    """
+    fused: list[tuple[torch.optim.Optimizer, Sequence[torch.Tensor], Sequence[torch.Tensor]]] = []
+    for opt, params, grads in steps:
+        group = opt.param_groups[0]
+        if group.get("fused") and not group["amsgrad"] and group["weight_decay"] == 0:
+            fused.append((opt, params, grads))
+            continue
+        for p, g in zip(params, grads):
+            p.grad = g
+        opt.step()
+        for p in params:
+            p.grad = None
+    by_hyper: dict[tuple[float, float, float, float], list[Any]] = {}
+    for opt, params, grads in fused:
+        hp = opt.param_groups[0]
+        key = (float(hp["lr"]), float(hp["betas"][0]), float(hp["betas"][1]), float(hp["eps"]))
+        by_hyper.setdefault(key, []).append((opt, params, grads))
+    for (lr, beta1, beta2, eps), entries in by_hyper.items():
+        ps = [p for _, params, _ in entries for p in params]
+        gs = [g for _, _, grads in entries for g in grads]
+        sts = [opt.state[p] for opt, params, _ in entries for p in params]
+        steps_t = [st["step"] for st in sts]
+        torch._foreach_add_(steps_t, 1)
+        torch._fused_adam_(
+            ps,
+            gs,
+            [st["exp_avg"] for st in sts],
+            [st["exp_avg_sq"] for st in sts],
+            [],
+            steps_t,
+            amsgrad=False,
+            lr=lr,
+            beta1=beta1,
+            beta2=beta2,
+            weight_decay=0.0,
+            eps=eps,
+            maximize=False,
+            grad_scale=None,
+            found_inf=None,
+        )
+
+
+def _step(opt: Any, params: list[torch.Tensor], grads: list[torch.Tensor]) -> None:
+    """One optimiser's step (a member stack's optimiser steps all its members)."""
+    if hasattr(opt, "step_with"):
+        opt.step_with(params, grads)
+    else:
+        adam_steps([(opt, params, grads)])
 
 
 class TeamLearner(nn.Module):

@@ -13,6 +13,7 @@ their input), so member k computes, bit for bit, what the single run of its seed
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from typing import Any
 
@@ -20,8 +21,16 @@ import numpy as np
 import torch
 from torch import nn
 
-from pursuit.algos.learner import NETS, ROUNDS, Learner, _adam, round_inputs, update_groups
-from pursuit.algos.rounds import GroupRound
+from pursuit.algos.learner import (
+    NETS,
+    ROUNDS,
+    Learner,
+    _adam,
+    adam_steps,
+    round_inputs,
+    update_groups,
+)
+from pursuit.algos.rounds import GroupRound, RoundInputs
 from pursuit.config import TEAMS, to_dict
 
 
@@ -60,28 +69,71 @@ class MemberAdam:
     ) -> None:
         self.stacked, self.per_member, self.rows = stacked, per_member, rows
 
-    def step(self) -> None:
-        """Step every member's optimiser with its rows of the stacked tensors' ``.grad``."""
-        for opt, rows in zip(self.per_member, self.rows):
-            views = opt.param_groups[0]["params"]
-            for p, v in zip(self.stacked, views):
-                assert p.grad is not None
-                v.grad = p.grad[rows]
-            opt.step()
-            for v in views:
-                v.grad = None
+    def step_with(self, stacked: list[torch.Tensor], grads: list[torch.Tensor]) -> None:
+        """Step every member's optimiser with its rows of the stacked gradients ``grads``
+        (one fused-Adam call for all of them: it steps each tensor on its own)."""
+        adam_steps(
+            [
+                (opt, opt.param_groups[0]["params"], [g[rows] for g in grads])
+                for opt, rows in zip(self.per_member, self.rows)
+            ]
+        )
+
+
+CPU_CHUNK = 3
+"""Members per update round on a CPU (see :class:`MemberStack`)."""
 
 
 class MemberStack:
     """The members' groups stacked (:attr:`groups`, with ``members = K``), batched acting and
-    the shared update round. ``members[k]`` is member k's Learner."""
+    the shared update round. ``members[k]`` is member k's Learner.
 
-    def __init__(self, learners: Sequence[Learner]) -> None:
+    ``chunk``: the update round runs over up to this many members at a time (views of the
+    stack). Default (``None``): :data:`CPU_CHUNK` on a CPU, all K elsewhere. On a CPU a round
+    at the paper's sizes is matmul-bound, and the activations of many members outgrow the
+    cores' caches (measured on 2 cores: 10 members in one round took longer than 10 single
+    rounds, 3 at a time less; ``benchmarks/train_throughput.py``), so a few members per
+    round do best there; on a GPU, all of them. The chunking never changes a result.
+    """
+
+    def __init__(self, learners: Sequence[Learner], chunk: int | None = None) -> None:
         _same_run_but_seed(learners)
         self.members = list(learners)
         lead = self.members[0]
         self.run, self.device, self.k = lead.run, lead.device, len(self.members)
         self.groups = [self._stack(j) for j in range(len(lead.groups))]
+        if chunk is None:
+            chunk = CPU_CHUNK if self.device.type == "cpu" else self.k
+        size = max(1, min(int(chunk), self.k))
+        self.chunks = [
+            (
+                k0,
+                min(k0 + size, self.k),
+                [self._chunk(g, k0, min(k0 + size, self.k)) for g in self.groups],
+            )
+            for k0 in range(0, self.k, size)
+        ]
+
+    def _chunk(self, sg: GroupRound, k0: int, k1: int) -> GroupRound:
+        """Members k0 … k1 − 1 of the stacked group ``sg``, as a group of their own (views)."""
+        if (k0, k1) == (0, self.k):
+            return sg
+        g = sg.group_size
+        rows = slice(k0 * g, k1 * g)
+        views = {name: [t[rows] for t in getattr(sg, name)] for name in NETS}
+        c = sg.rebuilt(
+            members=k1 - k0,
+            eps=None if sg.eps is None else sg.eps[rows],
+            actor=views["actor"],
+            critic=views["critic"],
+            actor_target=views["actor_target"],
+            critic_target=views["critic_target"],
+        )
+        c.teams, c.team_rows = sg.teams, sg.team_rows
+        member_rows = [slice(m * g, (m + 1) * g) for m in range(k1 - k0)]
+        c.opt_actor = MemberAdam(c.actor, sg.opt_actor.per_member[k0:k1], member_rows)
+        c.opt_critic = MemberAdam(c.critic, sg.opt_critic.per_member[k0:k1], member_rows)
+        return c
 
     def _stack(self, j: int) -> GroupRound:
         k = self.k
@@ -182,4 +234,8 @@ class MemberStack:
     def update(self, batches: Sequence[dict[str, np.ndarray]]) -> list[dict[str, torch.Tensor]]:
         """One round for every member, member k on ``batches[k]``; each member's losses."""
         inp = round_inputs(self.members, batches, self.groups)
-        return update_groups(self.groups, inp, self.run.learner)
+        losses: list[dict[str, torch.Tensor]] = []
+        for k0, k1, groups in self.chunks:
+            part = RoundInputs(*(getattr(inp, f.name)[k0:k1] for f in dataclasses.fields(inp)))
+            losses += update_groups(groups, part, self.run.learner)
+        return losses

@@ -175,10 +175,12 @@ class BatchTrainer:
         overwrite: bool = False,
         progress: bool = True,
         batch_dir: Path | None = None,
+        chunk: int | None = None,
     ) -> None:
         if not members:
             raise UsageError("--seeds: a batch needs at least one seed")
         self.run, self.progress, self.batch_dir = run, progress, batch_dir
+        self.chunk = chunk
         self.lock = FolderLock(batch_dir, "batch folder").acquire() if batch_dir else None
         self.members: list[Member] = []
         try:
@@ -230,7 +232,7 @@ class BatchTrainer:
         for m in self.members:
             t = m.trainer
             t.env = MemberEnv(self.env, m.index, self.e, t.env._seed)  # type: ignore[assignment]
-        self.stack = MemberStack([m.trainer.learner for m in self.members])
+        self.stack = MemberStack([m.trainer.learner for m in self.members], chunk=self.chunk)
 
     def close(self) -> None:
         for m in self.members:
