@@ -50,8 +50,8 @@ gamma 0.95, tau 0.01, gradient-norm clip 0.5):
    schedule (50 envs per seed): ``(S_vec * t_collect + U * t_round) / K`` from interleaved
    timings of collection steps and update rounds past each trainer's warm-up, with the default
    number of members per update round (``pursuit.algos.stack.CPU_CHUNK`` on a CPU) and with
-   all K in one round. ``ratio_seed_single_over_batch<K>_*`` > 1 means the batch is cheaper
-   per seed.
+   all K in one round. ``ratio_seed_batch_K<K>_over_single[_a2maddpg]`` = single-seed
+   wall-clock per seed over batched wall-clock per seed (> 1: the batch is cheaper per seed).
 
 Fairness rules:
 
@@ -73,7 +73,8 @@ Fairness rules:
   everyone; warm-up rounds / iterations run before timing; data collection is outside every
   update-round time; figures are medians of >= 5 repetitions with the min-max spread.
 * What differs is each implementation's own design, kept as shipped and reported: BenchMARL
-  clips the gradient norm over each group's parameters (pursuit: per agent), has no target
+  clips the gradient norm over each group's parameters (pursuit: each gradient tensor on its
+  own, as openai/maddpg does; the loop: each network), has no target
   actor, computes actor and critic losses before either step, and its all-agent critics are
   70 wide (VMAS observations are 16/14 numbers; pursuit's 15); the loop uses torch's default
   (per-tensor) Adam and a full ``backward()`` for the actor loss, as such code usually does.
@@ -216,12 +217,13 @@ def pursuit_run(pursuers: str, evaders: str, threads: int, seed: int = 0) -> Any
             "pursuers": pursuers,
             "evaders": evaders,
             "learner": {
-                "hidden": list(HIDDEN),
+                "actor_hidden": list(HIDDEN),
+                "critic_hidden": list(HIDDEN),
                 "actor_lr": LR,
                 "critic_lr": LR,
                 "gamma": GAMMA,
                 "tau": TAU,
-                "grad_clip": CLIP,
+                "grad_clip_norm": CLIP,
             },
             "train": {
                 "num_envs": NUM_ENVS,
@@ -1059,12 +1061,12 @@ def main(argv: list[str] | None = None) -> int:
         "ratio_e2e_maddpg_over_benchmarl": paired(S["e2e_maddpg"], S.get("e2e_bm")),
         "ratio_paper_a2maddpg_over_maddpg": est["a2maddpg"]["total_h"] / est["maddpg"]["total_h"],
     }
+    k_sb = args.seed_batch
     for p_name, r in seed_batch.items():
-        ratios[f"ratio_seed_single_over_batch{args.seed_batch}_{p_name}"] = r[
-            "ratio_batch_chunkdefault"
-        ]
-        ratios[f"ratio_seed_single_over_batch{args.seed_batch}_one_round_{p_name}"] = r[
-            f"ratio_batch_chunk{args.seed_batch}"
+        tail = "" if p_name == "maddpg" else f"_{p_name}"
+        ratios[f"ratio_seed_batch_K{k_sb}_over_single{tail}"] = r["ratio_batch_chunkdefault"]
+        ratios[f"ratio_seed_batch_K{k_sb}_one_round_over_single{tail}"] = r[
+            f"ratio_batch_chunk{k_sb}"
         ]
     out = {
         "benchmark": "train_throughput",

@@ -47,6 +47,10 @@ SMOKE: dict[tuple[str, str], str] = {
     ("rollout", "--episodes"): "2",
     ("reproduce", "--scale"): "smoke",
     ("reproduce", "--seeds"): "1",
+    ("robustness", "--episodes"): "4",
+    ("crossplay", "--episodes"): "4",
+    ("replay", "--episodes"): "1",
+    ("train", "--seeds"): "0-1",
 }
 #: Experiments a reproduction line runs at smoke size: exp3 trains exp1's runs only.
 SMOKE_EXPERIMENTS = ["exp3"]
@@ -84,7 +88,9 @@ def smoke_argv(line: str) -> list[str]:
     if cmd == "reproduce":
         k = next(i for i, a in enumerate(argv) if a.startswith("--"))
         argv = [cmd, *SMOKE_EXPERIMENTS, *argv[k:], "--no-progress"]
-    if cmd in ("evaluate", "rollout") and "--no-progress" not in argv:
+    if cmd in ("evaluate", "rollout", "robustness", "crossplay", "replay") and (
+        "--no-progress" not in argv
+    ):
         argv.append("--no-progress")
     return argv
 
@@ -116,7 +122,7 @@ def test_readme_block_runs_as_written(
     if lang == "python":
         exec(compile(code, f"README.md:{line}", "exec"), namespace)
         return
-    for cmd in code.splitlines():
+    for cmd in code.replace("\\\n", " ").splitlines():  # a trailing backslash continues
         if not cmd.startswith("pursuit "):
             continue  # make targets, comments
         argv = smoke_argv(cmd)

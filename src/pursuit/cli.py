@@ -536,7 +536,10 @@ def _train_parser(sub: Any) -> None:
         "changes, allowed only where they do not change what is computed (train.episodes,\n"
         "device, threads, log_every, checkpoint_every, keep_checkpoints).",
     )
-    players = "imddpg, maddpg, a2maddpg, greedy, flee, still, random"
+    from pursuit.algos.variants import ALGOS
+    from pursuit.policies.scripted import SCRIPTED
+
+    players = ", ".join((*ALGOS, *SCRIPTED))
     p.add_argument(
         "--pursuers", help=f"the pursuers' algorithm or policy: {players} (default: the preset's)"
     )
