@@ -237,20 +237,10 @@ def _cmd_train_batch(args: argparse.Namespace) -> int:
     return 0
 
 
-EVAL_KEYS = (
-    "success_rate",
-    "first_capture_step",
-    "capture_events",
-    "return_pursuers",
-    "return_evaders",
-    "collision_rate_pursuers",
-    "collision_rate_evaders",
-)
-
-
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     import json
 
+    from pursuit.experiments.players import METRICS
     from pursuit.policies.evaluate import evaluate
 
     res = evaluate(
@@ -267,7 +257,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         f"{s['episodes']} episodes, pursuers {s['pursuers']} vs evaders {s['evaders']}, "
         f"seed {s['seed']}"
     )
-    for key in EVAL_KEYS:
+    for key in METRICS:
         v = s[key]
         print(f"  {key:24s} {v['mean']:9.3f}  [{v['lo']:.3f}, {v['hi']:.3f}]  (n={v['n']})")
     if args.json:

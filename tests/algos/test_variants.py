@@ -21,16 +21,9 @@ from pursuit.algos.variants import ALGOS, PAPER_ALGOS, VARIANTS
 from pursuit.config.run import load_run
 from pursuit.env.vector import VecEnv
 from pursuit.training.train import train
+from testkit import SMALL_TRAIN
 
-SMALL = {
-    "episodes": 30,
-    "num_envs": 10,
-    "batch_size": 32,
-    "buffer_size": 2000,
-    "warmup": 200,
-    "checkpoint_every": 30,
-    "threads": 1,
-}
+SMALL = {**SMALL_TRAIN, "episodes": 30, "checkpoint_every": 30}
 
 
 def _run(pursuers: str, **learner: Any):

@@ -9,13 +9,10 @@ from pathlib import Path
 from pursuit.config.run import load_run
 from pursuit.experiments.sweep import RunSpec, plan_jobs, run_sweep
 from pursuit.training.train import train
+from testkit import SMALL_TRAIN
 
-SMALL = {
+SMALL = {k: v for k, v in SMALL_TRAIN.items() if k != "threads"} | {
     "episodes": 30,
-    "num_envs": 10,
-    "batch_size": 32,
-    "buffer_size": 2000,
-    "warmup": 200,
     "checkpoint_every": 15,
 }
 

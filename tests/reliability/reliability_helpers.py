@@ -20,18 +20,10 @@ from typing import Any
 
 from pursuit.config.run import RunConfig, load_run
 from pursuit.training import checkpoint
+from testkit import SMALL_TRAIN
 
 PY = sys.executable
-SMALL: dict[str, Any] = {
-    "episodes": 40,
-    "num_envs": 10,
-    "batch_size": 32,
-    "buffer_size": 2000,
-    "warmup": 200,
-    "checkpoint_every": 20,
-    "log_every": 10,
-    "threads": 1,
-}
+SMALL: dict[str, Any] = {**SMALL_TRAIN, "log_every": 10}
 CHILD_TIMEOUT = 120.0  # seconds: generous, the machine is shared
 
 

@@ -19,17 +19,9 @@ from pursuit.errors import EXIT_USAGE
 from pursuit.training import checkpoint
 from pursuit.training.batch import BatchTrainer, member_dir, train_batch
 from pursuit.training.train import train
+from testkit import SMALL_TRAIN
 
-SMALL = {
-    "episodes": 40,
-    "num_envs": 10,
-    "batch_size": 32,
-    "buffer_size": 2000,
-    "warmup": 200,
-    "checkpoint_every": 20,
-    "keep_checkpoints": 5,
-    "threads": 1,
-}
+SMALL = {**SMALL_TRAIN, "keep_checkpoints": 5}
 SEEDS = (3, 0, 7)
 
 

@@ -15,16 +15,9 @@ import pursuit
 from pursuit.config.run import load_run
 from pursuit.env.vector import VecEnv
 from pursuit.training.train import train
+from testkit import SMALL_TRAIN
 
-SMALL = {
-    "episodes": 40,
-    "num_envs": 10,
-    "batch_size": 32,
-    "buffer_size": 2000,
-    "warmup": 200,
-    "checkpoint_every": 20,
-    "threads": 1,
-}
+SMALL = SMALL_TRAIN
 OPTIONS = {
     "tanh-layernorm": {"activation": "tanh", "layer_norm": True},
     "elu": {"activation": "elu", "actor_hidden": [48], "critic_hidden": [32, 32, 16]},

@@ -12,17 +12,9 @@ from pursuit.config.run import load_run
 from pursuit.errors import CheckpointError, NumericalError, UsageError
 from pursuit.training import checkpoint
 from pursuit.training.train import Trainer, train
+from testkit import SMALL_TRAIN
 
-SMALL = {
-    "episodes": 40,
-    "num_envs": 10,
-    "batch_size": 32,
-    "buffer_size": 2000,
-    "warmup": 200,
-    "checkpoint_every": 20,
-    "log_every": 10,
-    "threads": 1,
-}
+SMALL = {**SMALL_TRAIN, "log_every": 10}
 
 
 def _run(algo: str = "a2maddpg", evaders: str = "maddpg", **train_kw):

@@ -39,7 +39,6 @@ from pursuit.algos.stack import MemberStack
 from pursuit.config import TEAMS
 from pursuit.config.run import RunConfig
 from pursuit.env.core import StepOut
-from pursuit.env.metrics import episode_metrics
 from pursuit.env.state import EnvState
 from pursuit.env.vector import TeamObs, VecEnv, estimate_bytes
 from pursuit.errors import CheckpointError, Interrupted, NumericalError, UsageError
@@ -53,7 +52,6 @@ from pursuit.training.train import (
     _diagnose,
     _Speed,
     _TensorBoard,
-    _where_nonfinite,
 )
 
 BATCH_FILE = "batch.json"
@@ -251,28 +249,10 @@ class BatchTrainer:
         a = self.stack.act(self.obs, explore=True)
         out = self.env.step(a)
         for m in self.members:
-            t, rows = m.trainer, slice(m.index * self.e, (m.index + 1) * self.e)
-            part = _rows(out, rows)
-            if not m.active:
-                continue
-            if not (
-                np.isfinite(part.reward).all()
-                and all(np.isfinite(v).all() for v in part.next_obs.values())
-            ):
-                where = _where_nonfinite(part.reward, part.next_obs, self.env.agent_names)
-                raise NumericalError(f"seed {m.seed} ({t.run_dir}): {where}")
-            t.buffer.add(t.obs, a[rows], part.reward, part.next_obs, part.terminated)
-            t.obs = part.obs
-            t.c.vec_steps += 1
-            t.c.env_steps += self.e
-            if part.done.any():
-                rows_m = episode_metrics(part, self.run.scenario.num_pursuers)
-                t.metrics.write(t.c.episodes, rows_m, t.c.env_steps, t.c.updates)
-                n = len(rows_m["env"])
-                t.c.episodes += n
-                t.c.metrics_rows += n
-                t.recent.extend(rows_m["success"].tolist())
-                t.window.add(rows_m)
+            rows = slice(m.index * self.e, (m.index + 1) * self.e)
+            if m.active:
+                t = m.trainer
+                t.record(a[rows], _rows(out, rows), f"seed {m.seed} ({t.run_dir}): ")
         self.obs = out.obs
 
     def update(self, n: int) -> None:

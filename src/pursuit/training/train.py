@@ -281,12 +281,18 @@ class Trainer:
     def collect(self) -> None:
         """One vectorised step of every env, stored; finished episodes logged."""
         a = self.learner.act(self.obs, explore=True)
-        out = self.env.step(a)
+        self.record(a, self.env.step(a))
+
+    def record(self, a: np.ndarray, out: Any, who: str = "") -> None:
+        """Store one vectorised step (actions ``a``, its ``StepOut``) and log the episodes it
+        finished; a non-finite reward or observation stops here, before the buffer
+        (``who`` prefixes the message: a batch names the member)."""
         if not (
             np.isfinite(out.reward).all()
             and all(np.isfinite(v).all() for v in out.next_obs.values())
         ):
-            raise NumericalError(_where_nonfinite(out.reward, out.next_obs, self.env.agent_names))
+            where = _where_nonfinite(out.reward, out.next_obs, self.env.agent_names)
+            raise NumericalError(who + where)
         self.buffer.add(self.obs, a, out.reward, out.next_obs, out.terminated)
         self.obs = out.obs
         self.c.vec_steps += 1
