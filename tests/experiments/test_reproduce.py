@@ -132,3 +132,49 @@ def test_one_overall_bar_over_training_runs_then_evaluations(tmp_path: Path, mon
     evals = (3 * 3 + len(grid.cells("ablation")) + len(grid.cells("readings"))) * 2 + 2
     assert rep.evaluations.steps(rep.EXPERIMENTS, [0, 1]) == evals
     assert bar.total == 5 + runs + evals and bar.n == runs + evals
+
+
+def test_the_bar_counts_the_episodes_of_runs_still_training(tmp_path: Path) -> None:
+    """A running run counts the fraction of its episodes in metrics.csv (read as it grows,
+    recounted when a resume cuts it), a finished one 1; the polling thread moves the bar."""
+    import io
+    import time
+
+    from tqdm import tqdm
+
+    from pursuit.experiments.reproduce import RunsProgress
+
+    specs = grid.training_specs(["exp1"], "smoke", [0])[:2]  # 150 episodes each
+    runs = tmp_path / "runs"
+    a, b = (runs / s.name for s in specs)
+    a.mkdir(parents=True)
+
+    def rows(path: Path, n: int, mode: str = "a") -> None:
+        with open(path, mode) as fh:
+            fh.write("episode,env\n" if mode == "w" else "")
+            fh.writelines(f"{k},0\n" for k in range(n))
+
+    rows(a / "metrics.csv", 30, "w")
+    bar = tqdm(total=10, disable=False, file=io.StringIO())
+    bar.n = 2.0  # an earlier call's steps
+    prog = RunsProgress(specs, runs, bar, every=0.05)
+
+    def shows(n: float) -> bool:  # the polling thread gets there (a loaded machine: later)
+        deadline = time.monotonic() + 20
+        while bar.n != n and time.monotonic() < deadline:
+            time.sleep(0.02)
+        return bar.n == n
+
+    with prog.polling():
+        assert shows(2.2)  # 30 / 150 of run a; run b has no folder yet
+        rows(a / "metrics.csv", 45)
+        assert shows(2.5)
+        rows(a / "metrics.csv", 15, "w")  # a resume truncated it
+        assert shows(2.1)
+        b.mkdir()
+        rows(b / "metrics.csv", 60, "w")
+        assert shows(2.5)
+        assert prog.finished(specs[1].name) == 1  # b's rows no longer count: b counts 1
+        assert bar.n == 3.1
+    assert bar.n == 3.0  # after training: finished runs only
+    bar.close()

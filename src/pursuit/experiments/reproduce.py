@@ -22,8 +22,11 @@ training run locks its own run folder too.
 
 from __future__ import annotations
 
+import contextlib
 import json
+import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -162,26 +165,26 @@ def _reproduce(
         f"runs in seed batches of up to {size} ({backend} backend) into {out / 'runs'}"
     )
     start = time.perf_counter()
-    done = {"n": 0}
+    runs = RunsProgress(specs, out / "runs", bar)
 
     def tick(res: dict[str, Any]) -> None:
-        done["n"] += 1
-        bar.update(1)
+        n = runs.finished(res["name"])
         say(
-            f"  [{done['n']}/{len(specs)}] {res['name']}: {res['status']}"
+            f"  [{n}/{len(specs)}] {res['name']}: {res['status']}"
             + (f" — {res['error']}" if res.get("error") else "")
         )
 
     try:
-        result = run_sweep(
-            specs,
-            out / "runs",
-            backend=backend,
-            workers=workers,
-            address=address,
-            progress=tick,
-            batch=size,
-        )
+        with runs.polling():
+            result = run_sweep(
+                specs,
+                out / "runs",
+                backend=backend,
+                workers=workers,
+                address=address,
+                progress=tick,
+                batch=size,
+            )
         say(f"training finished in {time.perf_counter() - start:.0f} s; evaluating")
         t_eval = time.perf_counter()
         evaluations.evaluate_all(out, exps, seed_list, scale, say, tick=lambda: bar.update(1))
@@ -191,6 +194,72 @@ def _reproduce(
             bar.close()
     report = build_report(out)
     return {"report": report, "failed": result.failed}
+
+
+class RunsProgress:
+    """The bar's training part: a finished run counts 1, a running one the fraction of its
+    episodes in its ``metrics.csv`` (read incrementally every ``every`` seconds by a
+    background thread), so the bar and its ETA move while long runs and seed batches
+    train, whatever the backend (the run folders are on a shared file system)."""
+
+    def __init__(self, specs: Any, runs_dir: Path, bar: Any, every: float = 5.0) -> None:
+        self.target = {s.name: max(1, s.run.train.episodes) for s in specs}
+        self.runs_dir, self.bar, self.every = runs_dir, bar, every
+        self.base = float(bar.n)
+        self.done: set[str] = set()
+        self.rows: dict[str, tuple[int, int]] = {}  # name -> (bytes read, newlines seen)
+        self.lock = threading.Lock()
+
+    def _rows(self, name: str) -> int:
+        path = self.runs_dir / name / "metrics.csv"
+        pos, lines = self.rows.get(name, (0, 0))
+        try:
+            size = path.stat().st_size
+            if size < pos:  # rewritten (a resume truncated it): count again
+                pos, lines = 0, 0
+            with open(path, "rb") as fh:
+                fh.seek(pos)
+                chunk = fh.read()
+        except OSError:
+            return 0
+        self.rows[name] = (pos + len(chunk), lines + chunk.count(b"\n"))
+        return max(0, self.rows[name][1] - 1)  # the header line
+
+    def _show(self) -> None:
+        part = sum(
+            min(0.99, self._rows(n) / t) for n, t in self.target.items() if n not in self.done
+        )
+        self.bar.n = round(self.base + len(self.done) + part, 2)
+        self.bar.refresh()
+
+    def finished(self, name: str) -> int:
+        """Count run ``name`` as finished; how many are."""
+        with self.lock:
+            self.done.add(name)
+            self._show()
+            return len(self.done)
+
+    @contextlib.contextmanager
+    def polling(self) -> Iterator[None]:
+        stop = threading.Event()
+
+        def loop() -> None:
+            while not stop.wait(self.every):
+                with self.lock:
+                    self._show()
+
+        thread = threading.Thread(target=loop, name="reproduce-progress", daemon=True)
+        if not self.bar.disable:
+            thread.start()
+        try:
+            yield
+        finally:
+            stop.set()
+            if thread.is_alive():
+                thread.join()
+            with self.lock:
+                self.bar.n = self.base + len(self.done)
+                self.bar.refresh()
 
 
 def _record_time(out: Path, exps: list[str], total: float, evaluation: float) -> None:
