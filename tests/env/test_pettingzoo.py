@@ -207,3 +207,23 @@ def test_supersuit_vector_env_pipeline() -> None:
     stacked = ss.concat_vec_envs_v1(vec, 2, num_cpus=0, base_class="gymnasium")
     obs, _ = stacked.reset(seed=0)
     assert obs.shape == (8, 15)
+
+
+def test_the_game_imports_no_plotting_or_training() -> None:
+    """PettingZoo users get the game alone: an episode played to its end (terminal states
+    reconstructed by env/terminal.py) imports neither matplotlib nor the training code."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "from pursuit.pettingzoo import parallel_env\n"
+        "env = parallel_env('paper')\n"
+        "env.reset(seed=0)\n"
+        "while env.agents:\n"
+        "    env.step({a: env.action_space(a).sample() for a in env.agents})\n"
+        "heavy = ('matplotlib', 'pursuit.training', 'pursuit.experiments', 'pursuit.algos')\n"
+        "print(sorted(m for m in sys.modules if m.startswith(heavy)))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]", out.stdout
