@@ -58,15 +58,15 @@ def build_report(out: str | Path) -> Path:
     profiles = _profiles_section(out, built)
     robust = report_robust.sections(out, exps, seeds)
     report = out / "report.md"
-    report.write_text(
-        _header(out, meta)
-        + claims_md
-        + "\n### Orderings of the means (point estimates, no uncertainty)\n\n"
+    orderings = (
+        "\n### Orderings of the means (point estimates, no uncertainty)\n\n"
         + "\n".join(notes)
-        + "\n\n"
-        + "\n".join(sections)
-        + profiles
-        + robust
+        + "\n"
+        if notes
+        else ""
+    )
+    report.write_text(
+        _header(out, meta) + claims_md + orderings + "\n" + "\n".join(sections) + profiles + robust
     )
     return report
 
@@ -157,7 +157,12 @@ def _claims_section(out: Path, built: dict[str, pd.DataFrame]) -> str:
     """The Claims table (also claims.csv / claims.md) and the sentences that read it."""
     df = claims.evaluate(built)
     if df.empty:
-        return "\n## Claims\n\nNo table of the paper's claims was built.\n"
+        return (
+            "\n## Claims\n\nNone of Experiments 1–5 is in this reproduction: the paper's "
+            "orderings of Tables 3, 4, 6, 7 and Experiment 3 are tested where they run "
+            "(`pursuit reproduce exp1 … exp5`); the sections below test the same orderings "
+            "under perturbation, in cross-play and under other readings.\n"
+        )
     md = claims.to_markdown(df) + "\n" + claims.explain(df, claims.calibrations(df))
     df.to_csv(out / "claims.csv", index=False)
     (out / "claims.md").write_text(f"# Claims — the paper's orderings over our seeds\n\n{md}")
