@@ -10,7 +10,9 @@ tracebacks.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
+import signal
 import sys
 import traceback
 import warnings
@@ -736,11 +738,20 @@ def _format_warning(message: Warning | str, category: type[Warning], *args: Any,
     return f"pursuit: warning: {message}\n"
 
 
+def _sigterm_as_interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     handler: Handler = args.handler
     warnings.formatwarning = _format_warning
+    # SIGTERM outside training (which saves and exits 75) ends a command as Ctrl-C does:
+    # cleanly, with its locks released and one line instead of a silent death.
+    old_term = None
+    with contextlib.suppress(ValueError):  # not the main thread
+        old_term = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
     try:
         return int(handler(args) or 0)
     except KeyboardInterrupt:
@@ -758,6 +769,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                 return EXIT_INTERNAL
         print(f"pursuit: error: {exc}", file=sys.stderr)
         return code
+    finally:
+        if old_term is not None:
+            signal.signal(signal.SIGTERM, old_term)
 
 
 if __name__ == "__main__":

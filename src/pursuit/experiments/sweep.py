@@ -6,6 +6,13 @@ that raised is reported as failed while the others finish — the next invocatio
 only it. Backends: a local process pool (default) or Ray (``pip install 'pursuit[ray]'``),
 both calling :func:`run_job`, so results are identical for the same seeds.
 
+Stopping a local sweep: SIGINT or SIGTERM to the parent (or to its whole process group, as
+a terminal's Ctrl-C does) asks every running job to save a checkpoint and stop, starts no
+further job, waits for the saves and raises :class:`pursuit.errors.Interrupted` (exit 75):
+rerunning the same command continues. A second signal stops everything at once (exit 130;
+the checkpoints already written stay valid). A worker whose parent is gone (``kill -9``)
+saves, stops and exits on its own instead of training on unsupervised.
+
 With ``batch`` > 1, the runs of one configuration that differ only in their seed train
 together as seed batches of up to ``batch`` members (:mod:`pursuit.training.batch`): the
 same run folders, bit for bit the same results as one run per job with the same thread
@@ -15,11 +22,16 @@ checkpoint), so a half-done sweep resumes batch by batch.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import signal
+import sys
+import threading
+import time
 import traceback
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field, replace
 from multiprocessing import get_context
 from pathlib import Path
@@ -27,11 +39,13 @@ from typing import Any, Literal
 
 from pursuit.config import to_dict
 from pursuit.config.run import RunConfig, load_run
-from pursuit.errors import UsageError
+from pursuit.errors import EXIT_INTERRUPTED, Interrupted, UsageError
 from pursuit.training.runs import CONFIG, DONE
 
 FAILED = "FAILED"
+INTERRUPTED = "interrupted"  # a run's status when a stop request ended it (it resumes)
 Backend = Literal["local", "ray"]
+STOP_SIGNAL = signal.SIGUSR1  # parent → pool worker: save and stop (never "exit at once")
 
 
 @dataclass(frozen=True)
@@ -45,7 +59,8 @@ class RunSpec:
 @dataclass
 class SweepResult:
     """What happened to each run: ``done`` (trained now), ``skipped`` (already finished),
-    ``failed`` (with the error), keyed by run name."""
+    ``failed`` (with the error), ``interrupted`` (saved and stopped, or not started, by a
+    stop request), keyed by run name."""
 
     status: dict[str, str] = field(default_factory=dict)
     errors: dict[str, str] = field(default_factory=dict)
@@ -53,6 +68,52 @@ class SweepResult:
     @property
     def failed(self) -> list[str]:
         return [k for k, v in self.status.items() if v == "failed"]
+
+    @property
+    def interrupted(self) -> list[str]:
+        return [k for k, v in self.status.items() if v == INTERRUPTED]
+
+
+class _Worker:
+    """This process's part in a local pool: whether it is one, whether a stop was asked,
+    and whether a job is running (state of the worker process, set by :func:`_worker_init`)."""
+
+    parent: int | None = None
+    asked = False
+    running = False
+
+
+def _ask_stop(signum: int, frame: object) -> None:
+    """A pool worker's handler outside training: no job starts after it, and a job still
+    loading stops at its first step (StopFlag.request)."""
+    from pursuit.training.train import StopFlag
+
+    _Worker.asked = True
+    StopFlag.request(signum)
+
+
+def _watch_parent(parent: int) -> None:
+    """In a pool worker: once the parent is gone, stop the running job as a signal would
+    (it saves), then exit — nobody is left to hand further jobs or read results."""
+    while os.getppid() == parent:
+        time.sleep(0.5)
+    _Worker.asked = True
+    if _Worker.running:
+        os.kill(os.getpid(), STOP_SIGNAL)
+    while _Worker.running:
+        time.sleep(0.05)
+    os._exit(EXIT_INTERRUPTED)
+
+
+def _worker_init(parent: int) -> None:
+    _Worker.parent = parent
+    for sig in (signal.SIGINT, signal.SIGTERM, STOP_SIGNAL):
+        signal.signal(sig, _ask_stop)
+    threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
+
+
+def _interrupted(names: Sequence[str]) -> list[dict[str, Any]]:
+    return [{"name": n, "status": INTERRUPTED} for n in names]
 
 
 def run_one(name: str, run_data: dict[str, Any], runs_dir: str) -> dict[str, Any]:
@@ -66,6 +127,8 @@ def run_one(name: str, run_data: dict[str, Any], runs_dir: str) -> dict[str, Any
     run_dir = Path(runs_dir) / name
     if (run_dir / DONE).is_file():
         return {"name": name, "status": "skipped"}
+    if _Worker.asked:
+        return _interrupted([name])[0]
     try:
         (run_dir / FAILED).unlink(missing_ok=True)
         run = load_run(None, overrides=run_data)
@@ -75,6 +138,9 @@ def run_one(name: str, run_data: dict[str, Any], runs_dir: str) -> dict[str, Any
         resume = "auto" if (run_dir / CONFIG).is_file() else False
         train(run, run_dir, resume=resume, progress=False)
         return {"name": name, "status": "done"}
+    except Interrupted:  # saved; the next invocation resumes it
+        _Worker.asked = _Worker.parent is not None
+        return _interrupted([name])[0]
     except Exception as exc:  # a failed run is reported; the sweep goes on
         run_dir.mkdir(parents=True, exist_ok=True)
         msg = f"{type(exc).__name__}: {exc}"
@@ -87,11 +153,23 @@ def run_job(
 ) -> list[dict[str, Any]]:
     """Train the runs ``names`` — one, or a seed batch of one configuration — to completion;
     never raises: one outcome per run (a failed batch fails each of its members)."""
-    if len(names) == 1:
-        return [run_one(names[0], run_datas[0], runs_dir)]
+    _Worker.running = True
+    try:
+        if len(names) == 1:
+            return [run_one(names[0], run_datas[0], runs_dir)]
+        return _run_batch(names, run_datas, runs_dir)
+    finally:
+        _Worker.running = False
+
+
+def _run_batch(
+    names: list[str], run_datas: list[dict[str, Any]], runs_dir: str
+) -> list[dict[str, Any]]:
     from pursuit.training.batch import train_batch
 
     dirs = [Path(runs_dir) / n for n in names]
+    if _Worker.asked:
+        return _interrupted(names)
     try:
         for d in dirs:
             (d / FAILED).unlink(missing_ok=True)
@@ -102,6 +180,9 @@ def run_job(
         members = [(r.train.seed, d) for r, d in zip(runs, dirs)]
         train_batch(runs[0], members, resume="auto", progress=False)
         return [{"name": n, "status": "done"} for n in names]
+    except Interrupted:  # every member saved; the next invocation resumes the batch
+        _Worker.asked = _Worker.parent is not None
+        return _interrupted(names)
     except Exception as exc:  # a failed batch is reported; the sweep goes on
         msg = f"{type(exc).__name__}: {exc}"
         for d in dirs:
@@ -192,6 +273,12 @@ def run_sweep(
     (runs_dir / "sweep.json").write_text(
         json.dumps({"status": result.status, "errors": result.errors}, indent=2, sort_keys=True)
     )
+    if result.interrupted:
+        n = len(result.interrupted)
+        raise Interrupted(
+            f"sweep stopped: {n} run{'s' if n != 1 else ''} saved mid-way or not started "
+            f"({len(result.status) - n} finished or failed); rerun the same command to continue"
+        )
     return result
 
 
@@ -217,17 +304,74 @@ def _run_local(
 ) -> list[dict[str, Any]]:
     outs: list[dict[str, Any]] = []
     if workers == 1 or len(jobs) <= 1:
-        for job in jobs:
-            _report(outs, run_job(*job), progress)
+        for i, job in enumerate(jobs):  # the trainer's own StopFlag handles signals here
+            got = run_job(*job)
+            _report(outs, got, progress)
+            if any(o["status"] == INTERRUPTED for o in got):
+                _report(outs, _interrupted([n for j in jobs[i + 1 :] for n in j[0]]), progress)
+                break
         return outs
     # "spawn": a fresh interpreter per worker (no forked torch/numba thread pools).
     with ProcessPoolExecutor(
-        max_workers=min(workers, len(jobs)), mp_context=get_context("spawn")
+        max_workers=min(workers, len(jobs)),
+        mp_context=get_context("spawn"),
+        initializer=_worker_init,
+        initargs=(os.getpid(),),
     ) as pool:
-        futures = [pool.submit(run_job, *job) for job in jobs]
-        for f in as_completed(futures):
-            _report(outs, f.result(), progress)
+        futures = {pool.submit(run_job, *job): job for job in jobs}
+        pending = set(futures)
+        with _PoolStopper(pool) as stopper:
+            while pending:
+                done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
+                if stopper.signum is not None:  # jobs not yet started never start
+                    for f in pending:
+                        f.cancel()
+                for f in done:
+                    got = _interrupted(futures[f][0]) if f.cancelled() else f.result()
+                    _report(outs, got, progress)
     return _in_order(outs, jobs)
+
+
+class _PoolStopper:
+    """The parent's SIGINT/SIGTERM while a pool trains: the first asks every worker to save
+    and stop (:data:`STOP_SIGNAL`, harmless if the signal reached the workers too) and
+    ``signum`` tells the caller to cancel the jobs not yet started; a second kills the
+    workers and exits 130."""
+
+    def __init__(self, pool: ProcessPoolExecutor) -> None:
+        self.pool = pool
+        self.signum: int | None = None
+        self._old: dict[int, Any] = {}
+
+    def _pids(self) -> list[int]:
+        return list(getattr(self.pool, "_processes", None) or {})
+
+    def _handle(self, signum: int, frame: object) -> None:
+        if self.signum is not None:
+            print("\npursuit: second interrupt, stopping every run now", file=sys.stderr)
+            for pid in self._pids():
+                with contextlib.suppress(ProcessLookupError):
+                    os.kill(pid, signal.SIGKILL)
+            os._exit(130)
+        self.signum = signum
+        print(
+            f"\npursuit: {signal.Signals(signum).name}: asking the running jobs to save and "
+            "stop; no new runs start (interrupt again to stop at once)",
+            file=sys.stderr,
+        )
+        for pid in self._pids():
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, STOP_SIGNAL)
+
+    def __enter__(self) -> _PoolStopper:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            with contextlib.suppress(ValueError):  # not the main thread: no signal handling
+                self._old[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
 
 
 def _run_ray(

@@ -84,20 +84,35 @@ class TrainResult:
 
 
 class StopFlag:
-    """SIGINT/SIGTERM: the first asks for a clean save-and-exit, a second exits at once."""
+    """SIGINT/SIGTERM: the first asks for a clean save-and-exit, a second exits at once.
+
+    SIGUSR1 asks the same save-and-exit but never escalates: a sweep's parent sends it to
+    its pool workers, which may also get the user's SIGINT/SIGTERM directly (a terminal's
+    Ctrl-C reaches the whole process group), and two requests must not read as "exit at
+    once". A request made outside any StopFlag of the process (:meth:`request`: a pool
+    worker asked to stop while it was still loading a run) is honoured on entry.
+    """
+
+    requested: int | None = None  # a stop asked of this process before training began
 
     def __init__(self) -> None:
-        self.signum: int | None = None
+        self.signum: int | None = StopFlag.requested
         self._old: dict[int, Any] = {}
 
+    @classmethod
+    def request(cls, signum: int) -> None:
+        cls.requested = cls.requested or signum
+
     def __enter__(self) -> StopFlag:
-        for sig in (signal.SIGINT, signal.SIGTERM):
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGUSR1):
             with contextlib.suppress(ValueError):  # not the main thread: no signal handling
                 self._old[sig] = signal.signal(sig, self._handle)
         return self
 
     def _handle(self, signum: int, frame: FrameType | None) -> None:
         if self.signum is not None:
+            if signum == signal.SIGUSR1:
+                return  # a repeated polite request: already stopping
             print("\npursuit: second interrupt, exiting now", file=sys.stderr)
             os._exit(130)
         self.signum = signum

@@ -1,0 +1,127 @@
+"""Promise 10, stopping — a local sweep stopped by a signal saves what runs, starts nothing
+more and leaves no process behind: SIGTERM to the parent alone, SIGINT to its whole process
+group (a terminal's Ctrl-C), or ``kill -9`` of the parent alone (its workers notice, save and
+exit). A stopped job is *interrupted*, not *failed*: no FAILED file, a verified checkpoint,
+its folder free for the rerun."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+from pathlib import Path
+
+import pytest
+from reliability_helpers import PY, metric_rows, pursuit_cmd, run_config, wait_for
+
+from pursuit.config import to_dict
+from pursuit.errors import EXIT_INTERRUPTED
+from pursuit.experiments.sweep import FAILED
+from pursuit.training import checkpoint
+from pursuit.training.runs import FolderLock
+
+# A sweep that cannot finish during the test: every run is far longer than the test waits.
+SCRIPT = """
+import json, sys
+from pursuit.config.run import load_run
+from pursuit.errors import Interrupted
+from pursuit.experiments.sweep import RunSpec, run_sweep
+specs = [RunSpec(n, load_run(None, overrides=o)) for n, o in json.loads(sys.argv[2])]
+try:
+    res = run_sweep(specs, sys.argv[1], workers=2, batch=int(sys.argv[3]))
+except Interrupted as exc:
+    print(f"pursuit: {exc}", file=sys.stderr)
+    sys.exit(75)
+print(json.dumps(res.status))
+"""
+
+
+def _specs(n: int) -> list[tuple[str, dict]]:
+    return [(f"s{k}", to_dict(run_config(seed=k, episodes=100_000))) for k in range(n)]
+
+
+def _holder(run_dir: Path) -> int | None:
+    """The PID a live writer recorded in the folder's lock file, once it trains (a metrics
+    row written)."""
+    try:
+        pid = int((run_dir / ".lock").read_text().strip() or 0)
+    except (OSError, ValueError):
+        return None
+    return pid if pid and metric_rows(run_dir) > 0 else None
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def _lock_is_free(run_dir: Path) -> bool:
+    try:
+        with FolderLock(run_dir, what="run folder"):
+            return True
+    except Exception:
+        return False
+
+
+@pytest.mark.parametrize(
+    ("how", "runs", "batch", "started"),
+    [
+        ("sigterm-parent", 3, 1, ["s0", "s1"]),
+        ("sigkill-parent", 3, 1, ["s0", "s1"]),
+        pytest.param("sigint-group", 5, 2, ["s0", "s1", "s2", "s3"], marks=pytest.mark.slow),
+    ],
+)
+def test_a_stopped_sweep_saves_its_running_jobs_and_starts_no_more(
+    tmp_path: Path, children, how: str, runs: int, batch: int, started: list[str]
+) -> None:
+    root = tmp_path / "runs"
+    kid = children.start([PY, "-c", SCRIPT, str(root), json.dumps(_specs(runs)), str(batch)])
+    holders = wait_for(
+        lambda: (lambda p: p if all(p) else None)([_holder(root / n) for n in started]),
+        300,
+        f"{started} training",
+        kid,
+        poll=0.05,
+    )
+    if how == "sigterm-parent":
+        kid.signal(signal.SIGTERM)
+    elif how == "sigint-group":
+        os.killpg(kid.pid, signal.SIGINT)
+    else:
+        kid.signal(signal.SIGKILL)
+    code = kid.wait()
+    if how == "sigkill-parent":
+        assert code == -signal.SIGKILL
+    else:
+        assert code == EXIT_INTERRUPTED, kid.stderr()
+        assert "rerun the same command to continue" in kid.stderr()
+        assert "second interrupt" not in kid.stderr()  # the group's signal + the parent's ask
+    # every worker is gone (kill -9 of the parent: they stop on their own)
+    wait_for(lambda: not any(_alive(p) for p in set(holders)), 120, "the workers to exit")
+    for name in started:
+        d = root / name
+        assert not (d / FAILED).exists(), (d / FAILED).read_text()
+        ckpt = checkpoint.latest(d / "checkpoints")
+        assert ckpt is not None, f"{name}: no checkpoint saved at the stop"
+        checkpoint.verify(ckpt)
+        assert _lock_is_free(d)
+    for name in [f"s{k}" for k in range(runs) if f"s{k}" not in started]:
+        assert metric_rows(root / name) == 0, f"{name} started after the stop"
+    if how != "sigkill-parent":
+        status = json.loads((root / "sweep.json").read_text())["status"]
+        assert set(status.values()) == {"interrupted"}, status
+
+
+def test_sigterm_outside_training_ends_a_command_like_ctrl_c(tmp_path: Path, children) -> None:
+    """A long evaluation (no training loop to save): SIGTERM prints one line and exits 130,
+    as Ctrl-C does — not a silent death by signal."""
+    out = tmp_path / "eval.json"
+    argv = ["evaluate", "--pursuers-from", "greedy", "--evaders-from", "flee"]
+    kid = children.start(pursuit_cmd([*argv, "--episodes", "100000", "--json", str(out)]))
+    wait_for(lambda: "evaluate" in kid.stderr(), 120, "the evaluation's progress bar", kid)
+    kid.signal(signal.SIGTERM)
+    assert kid.wait(60) == 130, kid.stderr()
+    assert "pursuit: interrupted" in kid.stderr() and "Traceback" not in kid.stderr()
