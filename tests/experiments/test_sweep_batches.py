@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 
 from pursuit.config.run import load_run
-from pursuit.experiments.sweep import RunSpec, plan_jobs, run_sweep
+from pursuit.experiments.sweep import RunSpec, plan_jobs, run_sweep, schedule
 from pursuit.training.train import train
 from testkit import SMALL_TRAIN
 
@@ -53,3 +53,21 @@ def test_batches_form_only_of_runs_at_the_same_point(tmp_path: Path) -> None:
     jobs = plan_jobs(specs, tmp_path, batch=4)
     names = sorted(sorted(s.name for s in j) for j in jobs)
     assert names == [["maddpg-s0", "maddpg-s2"], ["maddpg-s1"], ["maddpg-s3"]]
+
+
+def test_the_longest_jobs_start_first_and_finished_ones_last(tmp_path: Path) -> None:
+    """LPT: A2-MADDPG (perturbed acting + adversarial learning) before MADDPG before IMDDPG's
+    shorter runs; a finished job last; outcomes still come back in the specs' order."""
+    specs = [
+        _spec("imddpg", 0, episodes=20),
+        _spec("maddpg", 0),
+        _spec("a2maddpg", 0),
+        _spec("maddpg", 1),
+    ]
+    (tmp_path / "maddpg-s0").mkdir()
+    (tmp_path / "maddpg-s0" / "DONE").write_text("done\n")
+    order = [j[0].name for j in schedule(plan_jobs(specs, tmp_path, batch=1), tmp_path)]
+    assert order == ["a2maddpg-s0", "maddpg-s1", "imddpg-s0", "maddpg-s0"]
+    res = run_sweep(specs[:3], tmp_path, workers=1, threads=1)
+    assert list(res.status) == ["imddpg-s0", "maddpg-s0", "a2maddpg-s0"]
+    assert res.status["maddpg-s0"] == "skipped"

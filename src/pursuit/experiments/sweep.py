@@ -228,6 +228,29 @@ def plan_jobs(specs: Sequence[RunSpec], runs_dir: Path, batch: int) -> list[list
     return jobs
 
 
+def job_cost(job: Sequence[RunSpec], runs_dir: Path) -> float:
+    """A job's rough relative cost, for starting the longest first: members × episodes ×
+    steps × the teams' weights — a learning team 1, plus 0.25 for a perturbed acting view
+    and 0.25 for adversarial learning (A2-MADDPG vs MADDPG measured 1.5× MADDPG vs MADDPG,
+    README "Performance"), a scripted team 0.2. A finished job costs nothing."""
+    from pursuit.algos.variants import VARIANTS
+
+    if all((runs_dir / s.name / DONE).is_file() for s in job):
+        return 0.0
+    run = job[0].run
+    weight = 0.0
+    for algo in (run.pursuers, run.evaders):
+        v = VARIANTS.get(algo)
+        weight += 0.2 if v is None else 1.0 + 0.25 * (v.acting != "clean") + 0.25 * v.adversarial
+    return len(job) * run.train.episodes * run.scenario.max_steps * weight
+
+
+def schedule(jobs: Sequence[list[RunSpec]], runs_dir: Path) -> list[list[RunSpec]]:
+    """The jobs longest first (LPT: with fewer workers than jobs, the last job to start is a
+    short one, so no core idles through a long tail); equal costs keep their order."""
+    return sorted(jobs, key=lambda j: -job_cost(j, runs_dir))
+
+
 def run_sweep(
     specs: Sequence[RunSpec],
     runs_dir: str | Path,
@@ -252,7 +275,7 @@ def run_sweep(
     runs_dir = Path(runs_dir)
     runs_dir.mkdir(parents=True, exist_ok=True)
     workers = max(1, workers or os.cpu_count() or 1)
-    planned = plan_jobs(specs, runs_dir, batch)
+    planned = schedule(plan_jobs(specs, runs_dir, batch), runs_dir)
     # Not from the jobs left to run: a rerun must give each run the thread count it had.
     per_job = threads or max(1, (os.cpu_count() or 1) // workers)
     jobs = [
@@ -266,7 +289,8 @@ def run_sweep(
         outcomes = _run_local(jobs, workers, progress)
     else:
         raise UsageError(f"--backend: {backend!r} is not one of 'local', 'ray'")
-    for out in outcomes:
+    rank = {n: i for i, n in enumerate(names)}
+    for out in sorted(outcomes, key=lambda o: rank[o["name"]]):  # the specs' order
         result.status[out["name"]] = out["status"]
         if "error" in out:
             result.errors[out["name"]] = out["error"]
@@ -310,7 +334,7 @@ def _run_local(
             if any(o["status"] == INTERRUPTED for o in got):
                 _report(outs, _interrupted([n for j in jobs[i + 1 :] for n in j[0]]), progress)
                 break
-        return outs
+        return _in_order(outs, jobs)
     # "spawn": a fresh interpreter per worker (no forked torch/numba thread pools).
     with ProcessPoolExecutor(
         max_workers=min(workers, len(jobs)),
