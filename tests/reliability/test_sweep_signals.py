@@ -92,6 +92,10 @@ def test_a_stopped_sweep_saves_its_running_jobs_and_starts_no_more(
         os.killpg(kid.pid, signal.SIGINT)
     else:
         kid.signal(signal.SIGKILL)
+    # every worker exits (kill -9 of the parent: on their own) — checked before the child is
+    # reaped, since reaping it SIGKILLs whatever is left of its group
+    wait_for(kid.exited, 120, "the sweep to exit")
+    wait_for(lambda: not any(_alive(p) for p in set(holders)), 120, "the workers to exit")
     code = kid.wait()
     if how == "sigkill-parent":
         assert code == -signal.SIGKILL
@@ -99,8 +103,6 @@ def test_a_stopped_sweep_saves_its_running_jobs_and_starts_no_more(
         assert code == EXIT_INTERRUPTED, kid.stderr()
         assert "rerun the same command to continue" in kid.stderr()
         assert "second interrupt" not in kid.stderr()  # the group's signal + the parent's ask
-    # every worker is gone (kill -9 of the parent: they stop on their own)
-    wait_for(lambda: not any(_alive(p) for p in set(holders)), 120, "the workers to exit")
     for name in started:
         d = root / name
         assert not (d / FAILED).exists(), (d / FAILED).read_text()
