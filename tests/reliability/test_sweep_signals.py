@@ -1,8 +1,8 @@
 """Promise 10, stopping — a local sweep stopped by a signal saves what runs, starts nothing
-more and leaves no process behind: SIGTERM to the parent alone, SIGINT to its whole process
-group (a terminal's Ctrl-C), or ``kill -9`` of the parent alone (its workers notice, save and
-exit). A stopped job is *interrupted*, not *failed*: no FAILED file, a verified checkpoint,
-its folder free for the rerun."""
+more and leaves no process behind: SIGTERM to the parent alone, SIGTERM or SIGINT to its
+whole process group (``kill -TERM -pgid``, a terminal's Ctrl-C), or ``kill -9`` of the parent
+alone (its workers notice, save and exit). A stopped job is *interrupted*, not *failed*: no
+FAILED file, a verified checkpoint, its folder free for the rerun."""
 
 from __future__ import annotations
 
@@ -71,6 +71,9 @@ def _lock_is_free(run_dir: Path) -> bool:
     [
         ("sigterm-parent", 3, 1, ["s0", "s1"]),
         ("sigkill-parent", 3, 1, ["s0", "s1"]),
+        # the parent's SIGUSR1 (10) reaches a worker before the group's SIGTERM (15) — the
+        # kernel delivers pending signals lowest first — and after the group's SIGINT (2)
+        ("sigterm-group", 3, 1, ["s0", "s1"]),
         pytest.param("sigint-group", 5, 2, ["s0", "s1", "s2", "s3"], marks=pytest.mark.slow),
     ],
 )
@@ -88,8 +91,8 @@ def test_a_stopped_sweep_saves_its_running_jobs_and_starts_no_more(
     )
     if how == "sigterm-parent":
         kid.signal(signal.SIGTERM)
-    elif how == "sigint-group":
-        os.killpg(kid.pid, signal.SIGINT)
+    elif how.endswith("-group"):
+        os.killpg(kid.pid, signal.SIGINT if how == "sigint-group" else signal.SIGTERM)
     else:
         kid.signal(signal.SIGKILL)
     # every worker exits (kill -9 of the parent: on their own) — checked before the child is

@@ -86,17 +86,19 @@ class TrainResult:
 class StopFlag:
     """SIGINT/SIGTERM: the first asks for a clean save-and-exit, a second exits at once.
 
-    SIGUSR1 asks the same save-and-exit but never escalates: a sweep's parent sends it to
-    its pool workers, which may also get the user's SIGINT/SIGTERM directly (a terminal's
-    Ctrl-C reaches the whole process group), and two requests must not read as "exit at
-    once". A request made outside any StopFlag of the process (:meth:`request`: a pool
-    worker asked to stop while it was still loading a run) is honoured on entry.
+    SIGUSR1 asks the same save-and-exit but neither escalates nor counts towards "again": a
+    sweep's parent sends it to its pool workers, which may also get the user's SIGINT/SIGTERM
+    directly (a terminal's Ctrl-C or ``kill -TERM -pgid`` reaches the whole process group),
+    in either order, and the two must not read as "exit at once". A request made outside any
+    StopFlag of the process (:meth:`request`: a pool worker asked to stop while it was still
+    loading a run) is honoured on entry.
     """
 
     requested: int | None = None  # a stop asked of this process before training began
 
     def __init__(self) -> None:
         self.signum: int | None = StopFlag.requested
+        self._interrupted = StopFlag.requested not in (None, signal.SIGUSR1)
         self._old: dict[int, Any] = {}
 
     @classmethod
@@ -110,11 +112,13 @@ class StopFlag:
         return self
 
     def _handle(self, signum: int, frame: FrameType | None) -> None:
+        if signum != signal.SIGUSR1:
+            if self._interrupted:
+                print("\npursuit: second interrupt, exiting now", file=sys.stderr)
+                os._exit(130)
+            self._interrupted = True
         if self.signum is not None:
-            if signum == signal.SIGUSR1:
-                return  # a repeated polite request: already stopping
-            print("\npursuit: second interrupt, exiting now", file=sys.stderr)
-            os._exit(130)
+            return  # already stopping
         self.signum = signum
         print(
             f"\npursuit: {signal.Signals(signum).name}: saving a checkpoint, then stopping "
