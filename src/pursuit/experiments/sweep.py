@@ -40,6 +40,7 @@ from typing import Any, Literal
 from pursuit.config import to_dict
 from pursuit.config.run import RunConfig, load_run
 from pursuit.errors import EXIT_INTERRUPTED, Interrupted, UsageError
+from pursuit.signals import SignalScope
 from pursuit.training.runs import CONFIG, DONE
 
 FAILED = "FAILED"
@@ -316,11 +317,6 @@ def _report(outs: list[dict[str, Any]], got: list[dict[str, Any]], progress: Any
             progress(out)
 
 
-def _in_order(outs: list[dict[str, Any]], jobs: list[Job]) -> list[dict[str, Any]]:
-    order = {n: i for i, n in enumerate(n for j in jobs for n in j[0])}
-    return sorted(outs, key=lambda o: order[o["name"]])
-
-
 def _run_local(
     jobs: list[Job],
     workers: int,
@@ -334,7 +330,7 @@ def _run_local(
             if any(o["status"] == INTERRUPTED for o in got):
                 _report(outs, _interrupted([n for j in jobs[i + 1 :] for n in j[0]]), progress)
                 break
-        return _in_order(outs, jobs)
+        return outs
     # "spawn": a fresh interpreter per worker (no forked torch/numba thread pools).
     with ProcessPoolExecutor(
         max_workers=min(workers, len(jobs)),
@@ -353,10 +349,10 @@ def _run_local(
                 for f in done:
                     got = _interrupted(futures[f][0]) if f.cancelled() else f.result()
                     _report(outs, got, progress)
-    return _in_order(outs, jobs)
+    return outs
 
 
-class _PoolStopper:
+class _PoolStopper(SignalScope):
     """The parent's SIGINT/SIGTERM while a pool trains: the first asks every worker to save
     and stop (:data:`STOP_SIGNAL`, harmless if the signal reached the workers too) and
     ``signum`` tells the caller to cancel the jobs not yet started; a second kills the
@@ -365,7 +361,6 @@ class _PoolStopper:
     def __init__(self, pool: ProcessPoolExecutor) -> None:
         self.pool = pool
         self.signum: int | None = None
-        self._old: dict[int, Any] = {}
 
     def _pids(self) -> list[int]:
         return list(getattr(self.pool, "_processes", None) or {})
@@ -386,16 +381,6 @@ class _PoolStopper:
         for pid in self._pids():
             with contextlib.suppress(ProcessLookupError):
                 os.kill(pid, STOP_SIGNAL)
-
-    def __enter__(self) -> _PoolStopper:
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            with contextlib.suppress(ValueError):  # not the main thread: no signal handling
-                self._old[sig] = signal.signal(sig, self._handle)
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        for sig, old in self._old.items():
-            signal.signal(sig, old)
 
 
 def _run_ray(
@@ -433,7 +418,7 @@ def _run_ray(
                         {"name": n, "status": "failed", "error": f"ray: {exc}"} for n in refs[ref]
                     ]
                 _report(outs, got, progress)
-        return _in_order(outs, jobs)
+        return outs
     finally:
         if started_here:
             ray.shutdown()

@@ -8,7 +8,6 @@ not its number of episodes or updates.
 
 from __future__ import annotations
 
-import contextlib
 import os
 import signal
 import sys
@@ -31,6 +30,7 @@ from pursuit.env.state import EnvState
 from pursuit.env.vector import TeamObs, VecEnv
 from pursuit.errors import CheckpointError, Interrupted, NumericalError, UsageError
 from pursuit.seeding import run_seeds
+from pursuit.signals import SignalScope
 from pursuit.training import checkpoint
 from pursuit.training.allocator import retain_freed_memory
 from pursuit.training.buffer import ReplayBuffer
@@ -83,7 +83,7 @@ class TrainResult:
         return self.episodes_before >= self.target > 0
 
 
-class StopFlag:
+class StopFlag(SignalScope):
     """SIGINT/SIGTERM: the first asks for a clean save-and-exit, a second exits at once.
 
     SIGUSR1 asks the same save-and-exit but neither escalates nor counts towards "again": a
@@ -94,22 +94,16 @@ class StopFlag:
     loading a run) is honoured on entry.
     """
 
+    signals = (signal.SIGINT, signal.SIGTERM, signal.SIGUSR1)
     requested: int | None = None  # a stop asked of this process before training began
 
     def __init__(self) -> None:
         self.signum: int | None = StopFlag.requested
         self._interrupted = StopFlag.requested not in (None, signal.SIGUSR1)
-        self._old: dict[int, Any] = {}
 
     @classmethod
     def request(cls, signum: int) -> None:
         cls.requested = cls.requested or signum
-
-    def __enter__(self) -> StopFlag:
-        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGUSR1):
-            with contextlib.suppress(ValueError):  # not the main thread: no signal handling
-                self._old[sig] = signal.signal(sig, self._handle)
-        return self
 
     def _handle(self, signum: int, frame: FrameType | None) -> None:
         if signum != signal.SIGUSR1:
@@ -125,10 +119,6 @@ class StopFlag:
             "(interrupt again to exit at once)",
             file=sys.stderr,
         )
-
-    def __exit__(self, *exc: object) -> None:
-        for sig, old in self._old.items():
-            signal.signal(sig, old)
 
 
 class Trainer:
