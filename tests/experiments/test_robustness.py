@@ -26,6 +26,7 @@ from pursuit.experiments.robustness_view import (
     aggregate,
     read_robustness,
     rebuild_robustness,
+    robustness_table,
     write_robustness,
 )
 from pursuit.policies.evaluate import evaluate
@@ -150,6 +151,52 @@ def test_worst_case_is_the_lowest_for_pursuers_and_the_highest_for_evaders() -> 
     assert worst.loc["evaders", "success_rate"] == 0.7
     assert worst.loc["evaders", "worst_of"] == "attack_pgd:min_q"
     pd.testing.assert_frame_equal(with_worst_case(df), df)  # idempotent
+
+
+def _seeds_frame(side: str, rates: dict[str, list[float]]) -> pd.DataFrame:
+    """Hand-made robustness rows: per algorithm, one seed per success rate, at the clean
+    level and at obs_noise 0.5 (0.1 lower)."""
+    rows = []
+    for algo, vals in rates.items():
+        for seed, rate in enumerate(vals):
+            for fam, level, r in (("clean", 0.0, rate), ("obs_noise", 0.5, rate - 0.1)):
+                rows.append(
+                    {c: 0.0 for c in COLUMNS}
+                    | {"family": fam, "variant": "", "level": level, "algorithm": algo}
+                    | {"seed": seed, "run": f"{algo}-{seed}", "side": side, "opponent": "own"}
+                    | {"success_rate": r, "episodes": 100, "worst_of": ""}
+                )
+    return pd.DataFrame(rows)[list(COLUMNS)]
+
+
+@pytest.mark.parametrize(
+    ("side", "verdict"), [("pursuers", "supported"), ("evaders", "contradicted")]
+)
+def test_the_table_compares_the_algorithms_seed_by_seed(side: str, verdict: str) -> None:
+    """P(X > Y) per measure and pair, from the perturbed side's view: more captures are
+    better for pursuers, worse for evaders; overlapping seeds stay inconclusive."""
+    rates = {
+        "maddpg": [0.80, 0.82, 0.84, 0.86, 0.88, 0.90],
+        "imddpg": [0.40, 0.42, 0.44, 0.46, 0.48, 0.50],
+        "a2maddpg": [0.79, 0.83, 0.85, 0.81, 0.87, 0.91],
+    }
+    md = robustness_table(_seeds_frame(side, rates))
+    rows = {
+        tuple(c.strip() for c in line.strip("|").split("|")[:2]): line
+        for line in md.split("## Comparisons")[1].splitlines()
+        if line.startswith("| ") and "Measure" not in line
+    }
+    assert list(rows)[:3] == [  # the paper's orderings first
+        ("clean", "A2-MADDPG > MADDPG"),
+        ("clean", "MADDPG > IMDDPG"),
+        ("clean", "A2-MADDPG > IMDDPG"),
+    ]
+    for measure in ("clean", "obs_noise 0.5"):
+        assert rows[(measure, "MADDPG > IMDDPG")].endswith(f"| **{verdict}** |")
+        assert rows[(measure, "A2-MADDPG > MADDPG")].endswith("| inconclusive |")
+        assert "| 6 / 6 |" in rows[(measure, "A2-MADDPG > IMDDPG")]
+    one = robustness_table(_seeds_frame(side, {"maddpg": rates["maddpg"]}))
+    assert "## Comparisons" not in one  # one algorithm: nothing to compare
 
 
 def test_scripted_victims_skip_the_attacks_with_a_note() -> None:

@@ -6,7 +6,11 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
+
 from pursuit.config.run import load_run
+from pursuit.errors import Interrupted
+from pursuit.experiments import sweep
 from pursuit.experiments.sweep import RunSpec, plan_jobs, run_sweep, schedule
 from pursuit.training.train import train
 from testkit import SMALL_TRAIN
@@ -71,3 +75,26 @@ def test_the_longest_jobs_start_first_and_finished_ones_last(tmp_path: Path) -> 
     res = run_sweep(specs[:3], tmp_path, workers=1, threads=1)
     assert list(res.status) == ["imddpg-s0", "maddpg-s0", "a2maddpg-s0"]
     assert res.status["maddpg-s0"] == "skipped"
+
+
+def test_a_stopped_sweep_reports_its_finished_runs_as_skipped(tmp_path: Path, monkeypatch) -> None:
+    """Finished runs never reach a worker: a stop that ends the sweep before their turn (they
+    are scheduled last) leaves them "skipped", never "interrupted"."""
+    specs = [_spec("maddpg", s) for s in (0, 1, 2)]
+    for s in specs[1:]:
+        (tmp_path / s.name).mkdir()
+        (tmp_path / s.name / "DONE").write_text("done\n")
+    sent: list[str] = []
+
+    def stopped(names: list[str], run_datas: list, runs_dir: str) -> list[dict]:
+        sent.extend(names)
+        return [{"name": n, "status": sweep.INTERRUPTED} for n in names]
+
+    monkeypatch.setattr(sweep, "run_job", stopped)
+    seen: list[dict] = []
+    with pytest.raises(Interrupted, match=r"1 run saved mid-way or not started \(2 finished"):
+        run_sweep(specs, tmp_path, workers=1, threads=1, progress=seen.append)
+    assert sent == ["maddpg-s0"]
+    status = json.loads((tmp_path / "sweep.json").read_text())["status"]
+    assert status == {"maddpg-s0": "interrupted", "maddpg-s1": "skipped", "maddpg-s2": "skipped"}
+    assert sorted(o["name"] for o in seen) == [s.name for s in specs]  # every run on the bar

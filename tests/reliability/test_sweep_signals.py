@@ -37,7 +37,9 @@ print(json.dumps(res.status))
 
 
 def _specs(n: int) -> list[tuple[str, dict]]:
-    return [(f"s{k}", to_dict(run_config(seed=k, episodes=100_000))) for k in range(n)]
+    """``n`` runs s0… that cannot finish during a test, then ``done``, finished already."""
+    runs = [(f"s{k}", to_dict(run_config(seed=k, episodes=100_000))) for k in range(n)]
+    return [*runs, ("done", to_dict(run_config(seed=n, episodes=10)))]
 
 
 def _holder(run_dir: Path) -> int | None:
@@ -81,6 +83,8 @@ def test_a_stopped_sweep_saves_its_running_jobs_and_starts_no_more(
     tmp_path: Path, children, how: str, runs: int, batch: int, started: list[str]
 ) -> None:
     root = tmp_path / "runs"
+    (root / "done").mkdir(parents=True)
+    (root / "done" / "DONE").write_text("done\n")
     kid = children.start([PY, "-c", SCRIPT, str(root), json.dumps(_specs(runs)), str(batch)])
     holders = wait_for(
         lambda: (lambda p: p if all(p) else None)([_holder(root / n) for n in started]),
@@ -117,6 +121,8 @@ def test_a_stopped_sweep_saves_its_running_jobs_and_starts_no_more(
         assert metric_rows(root / name) == 0, f"{name} started after the stop"
     if how != "sigkill-parent":
         status = json.loads((root / "sweep.json").read_text())["status"]
+        # a finished run stays "skipped": the stop cannot un-finish it
+        assert status.pop("done") == "skipped", status
         assert set(status.values()) == {"interrupted"}, status
 
 
@@ -130,3 +136,42 @@ def test_sigterm_outside_training_ends_a_command_like_ctrl_c(tmp_path: Path, chi
     kid.signal(signal.SIGTERM)
     assert kid.wait(60) == 130, kid.stderr()
     assert "pursuit: interrupted" in kid.stderr() and "Traceback" not in kid.stderr()
+
+
+# A stop signal (KeyboardInterrupt: Ctrl-C, or SIGTERM in the CLI) raised inside the env's
+# thread pool's submit(), after it started a worker thread and before it registered that
+# thread for interpreter exit: the thread was left waiting for work and exit joined it
+# forever (seen as `pursuit evaluate` hanging after "pursuit: interrupted"). The interrupt
+# is raised right after the real Thread.start, where the signal handler's would land.
+RACE = """
+import sys, threading
+from pursuit.env import core
+from pursuit.env.vector import make_vec_env
+
+real = threading.Thread.start
+
+def start(self):
+    real(self)
+    if self.name.startswith("pursuit-env"):
+        raise KeyboardInterrupt
+
+threading.Thread.start = start
+env = make_vec_env("paper", num_envs=2 * core.PARALLEL_MIN_ENVS, seed=0)
+try:
+    env.reset()
+except KeyboardInterrupt:
+    print("interrupted", flush=True)
+if sys.argv[1:] == ["again"]:  # the env still works: a fresh pool serves the next call
+    threading.Thread.start = real
+    env.reset()
+    print("reset again", flush=True)
+"""
+
+
+@pytest.mark.parametrize("again", [[], ["again"]], ids=["once", "then-again"])
+def test_an_interrupt_while_the_env_pool_starts_lets_the_process_exit(
+    children, again: list[str]
+) -> None:
+    kid = children.start([PY, "-c", RACE, *again], env={"PURSUIT_NUM_THREADS": "2"})
+    assert kid.wait(60) == 0, kid.stderr()
+    assert kid.stdout().split() == ["interrupted"] + (["reset", "again"] if again else [])

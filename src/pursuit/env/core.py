@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass
 from typing import Any
 
@@ -335,9 +335,22 @@ def _run(kernel: Any, p: EnvParams, *args: Any) -> None:
     if _POOL is None or _POOL._max_workers < k:
         _POOL = ThreadPoolExecutor(max_workers=k, thread_name_prefix="pursuit-env")
     bounds = np.linspace(0, e_n, k + 1).astype(int)
-    futures = [_POOL.submit(kernel, p, *_sliced(args, a, b)) for a, b in zip(bounds, bounds[1:])]
-    for f in futures:
-        f.result()
+    futures: list[Future[None]] = []
+    try:
+        for a, b in zip(bounds, bounds[1:]):
+            futures.append(_POOL.submit(kernel, p, *_sliced(args, a, b)))
+        for f in futures:
+            f.result()
+    except BaseException:
+        # E.g. Ctrl-C or SIGTERM (KeyboardInterrupt) inside submit(), after it started a
+        # worker thread and before it registered that thread for interpreter exit, which
+        # then waited for it forever. Closing the pool wakes every worker, registered or
+        # not (they share one queue); the chunks already running end before we re-raise,
+        # so nothing writes into the arrays afterwards.
+        pool, _POOL = _POOL, None
+        pool.shutdown(wait=False, cancel_futures=True)
+        wait(futures)
+        raise
 
 
 def _obs_buffers(p: EnvParams, num_envs: int) -> tuple[np.ndarray, np.ndarray]:

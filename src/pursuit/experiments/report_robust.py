@@ -145,10 +145,9 @@ def robust_section(out: Path) -> str:
         fig = robustness_figure(df, agg)
         for ext in ("png", "pdf"):
             fig.savefig(dest / f"{side}.{ext}")
-        higher = side == "pursuers"  # an evader is more robust when it is caught less
+        higher = side == "pursuers"
         comps, lines = [], []
-        for what, key in _robust_measures(df):
-            got = _compare([(what, x, y) for x, y in PAPER_PAIRS], robust_values(df, *key), higher)
+        for what, got in robust_comparisons(df, PAPER_PAIRS):
             comps += got
             by_pair = {(x, y): imp for _, x, y, imp in got}
             cells_md = [_p(by_pair[p]) if p in by_pair else "—" for p in PAPER_PAIRS]
@@ -174,6 +173,55 @@ def robust_section(out: Path) -> str:
     if not parts:
         return ""
     return "\n## Robustness — policies under test-time perturbation\n" + "".join(parts)
+
+
+def robust_comparisons(
+    df: pd.DataFrame, pairs: Sequence[tuple[str, str]]
+) -> list[tuple[str, list[tuple[str, str, str, stats.Improvement]]]]:
+    """Per measure (the clean policy, each family's strongest level, the worst attack at each
+    ε), P(X > Y) over seeds for each pair (X, Y) of ``pairs`` that has seeds on both sides;
+    "better" is the perturbed side's: more captures for pursuers, fewer for evaders."""
+    higher = str(df["side"].iloc[0]) == "pursuers" if len(df) else True
+    return [
+        (what, _compare([(what, x, y) for x, y in pairs], robust_values(df, *key), higher))
+        for what, key in _robust_measures(df)
+    ]
+
+
+def comparison_pairs(algos: Sequence[str]) -> list[tuple[str, str]]:
+    """The paper's orderings among ``algos``, then every other pair in their order."""
+    have = list(dict.fromkeys(algos))
+    pairs = [(x, y) for x, y in PAPER_PAIRS if x in have and y in have]
+    seen = {frozenset(p) for p in pairs}
+    for i, x in enumerate(have):
+        for y in have[i + 1 :]:
+            if frozenset((x, y)) not in seen:
+                pairs.append((x, y))
+    return pairs
+
+
+def comparisons_md(df: pd.DataFrame) -> list[str]:
+    """The "Comparisons" section of a robustness table: one row per measure and pair of
+    algorithms (none with fewer than two algorithms)."""
+    pairs = comparison_pairs(df["algorithm"].astype(str).tolist())
+    comps = [c for _, got in robust_comparisons(df, pairs) for c in got] if pairs else []
+    if not comps:
+        return []
+    count = _verdicts(comps)
+    return [
+        "",
+        "## Comparisons",
+        "",
+        "P(X > Y): the probability that a training seed of X is more robust than one of Y "
+        "(the perturbed side's view), with its 95 % interval over seeds, under the clean "
+        "policy, each family's strongest level and the worst attack at each ε; *supported* "
+        "when the interval lies above 0.5, *contradicted* below "
+        f"({count['supported']} supported, {count['contradicted']} contradicted, "
+        f"{count['inconclusive']} inconclusive). " + calibration_note(comps).rstrip(),
+        "",
+        CLAIM_HEAD,
+        *_rows(comps),
+    ]
 
 
 def _robust_measures(df: pd.DataFrame) -> list[tuple[str, tuple[str, str, float]]]:

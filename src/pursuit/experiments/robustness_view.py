@@ -99,8 +99,9 @@ def _cell(r: pd.Series, m: str, digits: int = 3) -> str:
 
 
 def robustness_table(df: pd.DataFrame, agg: pd.DataFrame | None = None) -> str:
-    """``robustness.md``: the clean reference, then a table per family (and variant);
-    ``agg``: :func:`aggregate` of ``df``, if already computed."""
+    """``robustness.md``: the clean reference, a table per family (and variant), then the
+    comparisons of the algorithms (P(X > Y) over seeds); ``agg``: :func:`aggregate` of
+    ``df``, if already computed."""
     agg = aggregate(df) if agg is None else agg
     side = str(df["side"].iloc[0]) if len(df) else "?"
     opp = ", ".join(dict.fromkeys(df["opponent"]))
@@ -134,6 +135,9 @@ def robustness_table(df: pd.DataFrame, agg: pd.DataFrame | None = None) -> str:
                 cells.append(str(r["worst_of"]))
             lines.append("| " + " | ".join(cells) + " |")
     lines += _notes(df)
+    from pursuit.experiments.report_robust import comparisons_md  # it builds on this module
+
+    lines += comparisons_md(df)
     return "\n".join(lines) + "\n"
 
 

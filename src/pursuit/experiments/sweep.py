@@ -229,6 +229,10 @@ def plan_jobs(specs: Sequence[RunSpec], runs_dir: Path, batch: int) -> list[list
     return jobs
 
 
+def _finished(job: Sequence[RunSpec], runs_dir: Path) -> bool:
+    return all((runs_dir / s.name / DONE).is_file() for s in job)
+
+
 def job_cost(job: Sequence[RunSpec], runs_dir: Path) -> float:
     """A job's rough relative cost, for starting the longest first: members × episodes ×
     steps × the teams' weights — a learning team 1, plus 0.25 for a perturbed acting view
@@ -236,7 +240,7 @@ def job_cost(job: Sequence[RunSpec], runs_dir: Path) -> float:
     README "Performance"), a scripted team 0.2. A finished job costs nothing."""
     from pursuit.algos.variants import VARIANTS
 
-    if all((runs_dir / s.name / DONE).is_file() for s in job):
+    if _finished(job, runs_dir):
         return 0.0
     run = job[0].run
     weight = 0.0
@@ -276,7 +280,16 @@ def run_sweep(
     runs_dir = Path(runs_dir)
     runs_dir.mkdir(parents=True, exist_ok=True)
     workers = max(1, workers or os.cpu_count() or 1)
+    if backend not in ("local", "ray"):
+        raise UsageError(f"--backend: {backend!r} is not one of 'local', 'ray'")
     planned = schedule(plan_jobs(specs, runs_dir, batch), runs_dir)
+    # Finished runs are reported here, never sent to a worker: a stop can then only ever
+    # leave unfinished runs "interrupted", and a rerun of a finished sweep starts nothing.
+    outcomes = [
+        {"name": s.name, "status": "skipped"} for j in planned if _finished(j, runs_dir) for s in j
+    ]
+    _report([], outcomes, progress)
+    planned = [j for j in planned if not _finished(j, runs_dir)]
     # Not from the jobs left to run: a rerun must give each run the thread count it had.
     per_job = threads or max(1, (os.cpu_count() or 1) // workers)
     jobs = [
@@ -284,12 +297,10 @@ def run_sweep(
         for j in planned
     ]
     result = SweepResult()
-    if backend == "ray":
-        outcomes = _run_ray(jobs, address, retries, progress)
-    elif backend == "local":
-        outcomes = _run_local(jobs, workers, progress)
-    else:
-        raise UsageError(f"--backend: {backend!r} is not one of 'local', 'ray'")
+    if jobs and backend == "ray":
+        outcomes += _run_ray(jobs, address, retries, progress)
+    elif jobs:
+        outcomes += _run_local(jobs, workers, progress)
     rank = {n: i for i, n in enumerate(names)}
     for out in sorted(outcomes, key=lambda o: rank[o["name"]]):  # the specs' order
         result.status[out["name"]] = out["status"]
