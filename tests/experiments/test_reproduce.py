@@ -1,5 +1,6 @@
 """`reproduce all --scale smoke` end to end, its resumption, and paired evaluation starts."""
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -62,6 +63,8 @@ def test_reproduce_all_smoke_end_to_end_and_resume(tmp_path: Path) -> None:
     assert res["failed"] == []
     assert {p: p.stat().st_mtime_ns for p in stamps} == stamps  # finished runs reused
     assert {p: p.stat().st_mtime_ns for p in evals} == evals  # and their evaluations
+    sessions = json.loads((out / "reproduce.json").read_text())["sessions"]
+    assert len(sessions) == 2 and sessions[0]["wall_s"] > sessions[1]["wall_s"]  # both calls
 
 
 def test_paired_evaluation_uses_identical_starts(monkeypatch) -> None:

@@ -155,14 +155,21 @@ def test_worst_case_is_the_lowest_for_pursuers_and_the_highest_for_evaders() -> 
 
 def _seeds_frame(side: str, rates: dict[str, list[float]]) -> pd.DataFrame:
     """Hand-made robustness rows: per algorithm, one seed per success rate, at the clean
-    level and at obs_noise 0.5 (0.1 lower)."""
+    level, at obs_noise 0.5 (0.1 lower) and under the MAD attack at ε = 0.1 and 0.2."""
     rows = []
+    levels = (
+        ("clean", "", 0.0, 0.0),
+        ("obs_noise", "", 0.5, 0.1),
+        ("attack_pgd", "mad", 0.1, 0.15),
+        ("attack_pgd", "mad", 0.2, 0.2),
+    )
     for algo, vals in rates.items():
         for seed, rate in enumerate(vals):
-            for fam, level, r in (("clean", 0.0, rate), ("obs_noise", 0.5, rate - 0.1)):
+            for fam, var, level, drop in levels:
+                r = rate - drop
                 rows.append(
                     {c: 0.0 for c in COLUMNS}
-                    | {"family": fam, "variant": "", "level": level, "algorithm": algo}
+                    | {"family": fam, "variant": var, "level": level, "algorithm": algo}
                     | {"seed": seed, "run": f"{algo}-{seed}", "side": side, "opponent": "own"}
                     | {"success_rate": r, "episodes": 100, "worst_of": ""}
                 )
@@ -191,10 +198,12 @@ def test_the_table_compares_the_algorithms_seed_by_seed(side: str, verdict: str)
         ("clean", "MADDPG > IMDDPG"),
         ("clean", "A2-MADDPG > IMDDPG"),
     ]
-    for measure in ("clean", "obs_noise 0.5"):
+    for measure in ("clean", "obs_noise 0.5", "attack_pgd: mad 0.2"):
         assert rows[(measure, "MADDPG > IMDDPG")].endswith(f"| **{verdict}** |")
         assert rows[(measure, "A2-MADDPG > MADDPG")].endswith("| inconclusive |")
         assert "| 6 / 6 |" in rows[(measure, "A2-MADDPG > IMDDPG")]
+    # each attack at its strongest ε (a critic-free one like MAD among them), not every ε
+    assert {m for m, _ in rows} == {"clean", "obs_noise 0.5", "attack_pgd: mad 0.2"}
     one = robustness_table(_seeds_frame(side, {"maddpg": rates["maddpg"]}))
     assert "## Comparisons" not in one  # one algorithm: nothing to compare
 

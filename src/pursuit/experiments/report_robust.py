@@ -225,11 +225,12 @@ def comparisons_md(df: pd.DataFrame) -> list[str]:
 
 
 def _robust_measures(df: pd.DataFrame) -> list[tuple[str, tuple[str, str, float]]]:
-    """(label, (family, variant, level)): the clean policy, each family's strongest level,
-    and the worst attack at each ε > 0."""
+    """(label, (family, variant, level)): the clean policy, each family's strongest level
+    (each attack's too: a critic-free attack such as MAD tells a weak critic guiding the
+    attacker apart from a policy that is hard to fool), and the worst attack at each ε > 0."""
     out = [("clean", ("clean", "", 0.0))]
     for (fam, var), g in df.groupby(["family", "variant"], sort=False):
-        if fam in ("clean", "attack_sample", "attack_pgd"):
+        if fam == "clean":
             continue
         levels = sorted(set(g["level"].astype(float)))
         if fam == "attack_worst":
@@ -237,7 +238,8 @@ def _robust_measures(df: pd.DataFrame) -> list[tuple[str, tuple[str, str, float]
         elif fam == "shift":
             out += [(f"shift {var} = {lv:g}", (fam, var, lv)) for lv in levels]
         elif levels:
-            out.append((f"{fam} {levels[-1]:g}", (fam, var, levels[-1])))
+            name = f"{fam}: {var}" if var else fam
+            out.append((f"{name} {levels[-1]:g}", (fam, var, levels[-1])))
     return out
 
 

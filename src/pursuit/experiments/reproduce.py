@@ -291,5 +291,6 @@ def _record_request(out: Path, exps: list[str], scale: str, seeds: int, version:
             )
         meta["experiments"] = list(dict.fromkeys(old["experiments"] + exps))
         meta["seeds"] = sorted(set(old["seeds"]) | set(seed_list))
+        meta["sessions"] = old.get("sessions", [])  # each call's wall-clock, kept
     meta_path.write_text(json.dumps(meta, indent=2))
     return seed_list
