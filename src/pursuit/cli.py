@@ -350,8 +350,28 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 def _cmd_report(args: argparse.Namespace) -> int:
     from pursuit.experiments.report import build_report
 
-    print(f"report: {build_report(Path(args.dir))}")
+    out = Path(args.dir)
+    if not (out / "reproduce.json").is_file():
+        rebuilt = _rebuild_evaluations(out)
+        if rebuilt:
+            print(f"report: rebuilt {', '.join(str(p) for p in rebuilt)}")
+            return 0
+    print(f"report: {build_report(out)}")
     return 0
+
+
+def _rebuild_evaluations(out: Path) -> list[Path]:
+    """The tables and figures of a ``pursuit robustness`` or ``pursuit crossplay`` folder,
+    from its CSV alone (e.g. after an upgrade that adds to them); [] if it holds neither."""
+    from pursuit.experiments.crossplay import rebuild_crossplay
+    from pursuit.experiments.robustness_view import rebuild_robustness
+
+    paths: list[Path] = []
+    if (out / "robustness.csv").is_file():
+        paths += rebuild_robustness(out)
+    if (out / "crossplay.csv").is_file():
+        paths += rebuild_crossplay(out)
+    return paths
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
@@ -677,8 +697,16 @@ def _experiment_parsers(sub: Any) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(handler=_cmd_reproduce)
 
-    p = _sub(sub, "report", "rebuild a reproduction's tables, figures and report.md (never trains)")
-    p.add_argument("dir", help="the folder given to reproduce --out")
+    p = _sub(
+        sub,
+        "report",
+        "rebuild a reproduction's tables, figures and report.md (never trains or evaluates)",
+    )
+    p.add_argument(
+        "dir",
+        help="the folder given to reproduce --out, or to robustness/crossplay --out "
+        "(rebuilds robustness.md/.png or crossplay.md/.png from the CSV)",
+    )
     p.set_defaults(handler=_cmd_report)
 
     p = _sub(

@@ -110,6 +110,10 @@ def test_cli_writes_outputs_with_names_as_given(trained_runs, tmp_path: Path, ca
     (out / "crossplay.md").unlink()
     rebuild_crossplay(out)
     assert (out / "crossplay.md").read_text() == md
+    (out / "crossplay.md").unlink()
+    assert main(["report", str(out)]) == 0  # `pursuit report` rebuilds a crossplay folder too
+    assert (out / "crossplay.md").read_text() == md
+    assert str(out / "crossplay.md") in capsys.readouterr().out
     assert (
         write_crossplay(back, tmp_path / "again")[0].read_text()
         == (out / "crossplay.csv").read_text()

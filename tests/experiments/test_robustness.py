@@ -208,6 +208,24 @@ def test_the_table_compares_the_algorithms_seed_by_seed(side: str, verdict: str)
     assert "## Comparisons" not in one  # one algorithm: nothing to compare
 
 
+def test_report_rebuilds_a_robustness_folder_from_its_csv(tmp_path: Path, capsys) -> None:
+    """`pursuit report DIR` on a `pursuit robustness --out DIR` folder rewrites its table and
+    figure from the CSV alone (an upgrade's new sections appear; nothing is evaluated)."""
+    df = _seeds_frame("pursuers", {"maddpg": [0.8, 0.9, 0.85], "imddpg": [0.4, 0.5, 0.45]})
+    write_robustness(df, tmp_path)
+    (tmp_path / "robustness.md").write_text("an older table\n")
+    (tmp_path / "robustness.png").unlink()
+    assert main(["report", str(tmp_path)]) == 0
+    md = (tmp_path / "robustness.md").read_text()
+    assert md == robustness_table(read_robustness(tmp_path / "robustness.csv"))
+    assert "## Comparisons" in md and (tmp_path / "robustness.png").is_file()
+    assert str(tmp_path / "robustness.md") in capsys.readouterr().out
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert main(["report", str(empty)]) == 2
+    assert "no robustness.csv or crossplay.csv" in capsys.readouterr().err
+
+
 def test_scripted_victims_skip_the_attacks_with_a_note() -> None:
     notes: list[str] = []
     cfg = load_robustness({"families": ["obs_noise", "attack_sample"], "obs_noise": [0.5]})

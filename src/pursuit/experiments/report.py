@@ -23,7 +23,8 @@ def _meta(out: Path) -> dict:
     if not path.is_file():
         raise UsageError(
             f"{out}: no reproduce.json — not a reproduction folder "
-            "(run `pursuit reproduce ... --out DIR` first)"
+            "(run `pursuit reproduce ... --out DIR` first), and no robustness.csv or "
+            "crossplay.csv to rebuild"
         )
     return json.loads(path.read_text())
 
