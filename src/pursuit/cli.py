@@ -348,30 +348,10 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from pursuit.experiments.report import build_report
+    from pursuit.experiments.report import rebuild
 
-    out = Path(args.dir)
-    if not (out / "reproduce.json").is_file():
-        rebuilt = _rebuild_evaluations(out)
-        if rebuilt:
-            print(f"report: rebuilt {', '.join(str(p) for p in rebuilt)}")
-            return 0
-    print(f"report: {build_report(out)}")
+    print(f"report: {', '.join(str(p) for p in rebuild(Path(args.dir)))}")
     return 0
-
-
-def _rebuild_evaluations(out: Path) -> list[Path]:
-    """The tables and figures of a ``pursuit robustness`` or ``pursuit crossplay`` folder,
-    from its CSV alone (e.g. after an upgrade that adds to them); [] if it holds neither."""
-    from pursuit.experiments.crossplay import rebuild_crossplay
-    from pursuit.experiments.robustness_view import rebuild_robustness
-
-    paths: list[Path] = []
-    if (out / "robustness.csv").is_file():
-        paths += rebuild_robustness(out)
-    if (out / "crossplay.csv").is_file():
-        paths += rebuild_crossplay(out)
-    return paths
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:

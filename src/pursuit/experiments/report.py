@@ -23,8 +23,7 @@ def _meta(out: Path) -> dict:
     if not path.is_file():
         raise UsageError(
             f"{out}: no reproduce.json — not a reproduction folder "
-            "(run `pursuit reproduce ... --out DIR` first), and no robustness.csv or "
-            "crossplay.csv to rebuild"
+            "(run `pursuit reproduce ... --out DIR` first)"
         )
     return json.loads(path.read_text())
 
@@ -38,6 +37,29 @@ def _cpu_time(out: Path) -> tuple[float, float, int]:
         w, c = run_seconds(run)
         wall, cpu, n = wall + w, cpu + c, n + 1
     return wall, cpu, n
+
+
+def rebuild(out: str | Path) -> list[Path]:
+    """What ``pursuit report DIR`` writes: a reproduction folder's report (:func:`build_report`),
+    or the tables and figure of a ``pursuit robustness`` / ``pursuit crossplay`` folder from its
+    CSV alone (after an upgrade that adds to them, say). Never trains or evaluates."""
+    from pursuit.experiments.crossplay import rebuild_crossplay
+    from pursuit.experiments.robustness_view import rebuild_robustness
+
+    out = Path(out)
+    if (out / "reproduce.json").is_file():
+        return [build_report(out)]
+    paths: list[Path] = []
+    if (out / "robustness.csv").is_file():
+        paths += rebuild_robustness(out)
+    if (out / "crossplay.csv").is_file():
+        paths += rebuild_crossplay(out)
+    if not paths:
+        raise UsageError(
+            f"{out}: no reproduce.json — not a reproduction folder (run `pursuit reproduce "
+            "... --out DIR` first) — and no robustness.csv or crossplay.csv to rebuild"
+        )
+    return paths
 
 
 def build_report(out: str | Path) -> Path:
