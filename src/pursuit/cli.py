@@ -410,6 +410,7 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
         scenario=args.scenario,
         progress=not args.no_progress,
         log=lambda msg: print(f"pursuit: note: {msg}", file=sys.stderr),
+        workers=args.workers,
     )
     paths = write_robustness(df, Path(args.out))
     print(f"robustness: {len(df)} rows ({df['run'].nunique()} runs) written to:")
@@ -429,6 +430,7 @@ def _cmd_crossplay(args: argparse.Namespace) -> int:
         scenario=args.scenario,
         overrides=parse_overrides(args.set),
         progress=not args.no_progress,
+        workers=args.workers,
     )
     paths = write_crossplay(df, Path(args.out))
     print(f"crossplay: {len(df)} pairs written to:")
@@ -475,6 +477,7 @@ def _add_robustness_parsers(sub: Any) -> None:
     )
     p.add_argument("--scenario", help="scenario preset or TOML (default: the runs' own)")
     p.add_argument("--out", required=True, help="output folder")
+    _workers_arg(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(handler=_cmd_robustness)
 
@@ -504,8 +507,18 @@ def _add_robustness_parsers(sub: Any) -> None:
         help="scenario override, e.g. --set obstacle_speed=0.05",
     )
     p.add_argument("--out", required=True, help="output folder")
+    _workers_arg(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(handler=_cmd_crossplay)
+
+
+def _workers_arg(p: Any) -> None:
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        help="processes evaluating at once; the results are the same for any number",
+    )
 
 
 def _cmd_config_show(args: argparse.Namespace) -> int:
@@ -671,7 +684,10 @@ def _experiment_parsers(sub: Any) -> None:
     p.add_argument("--backend", default="local", choices=["local", "ray"], help="where runs train")
     p.add_argument("--address", help="Ray cluster address (default: start a local Ray)")
     p.add_argument(
-        "--workers", type=int, help="parallel runs, local backend (default: the number of cores)"
+        "--workers",
+        type=int,
+        help="parallel runs (local backend), and processes of the robustness and cross-play "
+        "evaluations (default: the number of cores)",
     )
     p.add_argument("--device", default="cpu", help="torch device for training")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

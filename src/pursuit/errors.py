@@ -23,6 +23,10 @@ class ConfigError(ValueError):
         self.message = message
         super().__init__(f"{path}: {message}" if path else message)
 
+    def __reduce__(self) -> tuple[type[ConfigError], tuple[str, str]]:
+        # From a pool worker to its parent: rebuilt from both fields, not the joined text.
+        return (type(self), (self.path, self.message))
+
 
 class UsageError(ValueError):
     """Bad command-line input that is not a config field (paths, run folders, names)."""

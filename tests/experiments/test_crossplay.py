@@ -53,6 +53,15 @@ def test_each_cell_equals_evaluate_on_its_pair(scripted, trained_runs) -> None:
             assert r[k] == s[k]["mean"]
 
 
+def test_workers_give_the_same_rows_in_the_same_order(trained_runs) -> None:
+    pursuers = [str(trained_runs["maddpg_s0"]), str(trained_runs["imddpg_s0"]), "greedy"]
+    evaders = [str(trained_runs["evaders_a2maddpg_s0"]), "random", "flee"]
+    one = evaluate_crossplay(pursuers, evaders, episodes=15, seed=SEED)
+    two = evaluate_crossplay(pursuers, evaders, episodes=15, seed=SEED, workers=3)
+    pd.testing.assert_frame_equal(one, two, check_exact=True)
+    assert one["success_rate"].nunique() > 1
+
+
 def test_the_algorithm_matrix_averages_over_seeds(trained_runs) -> None:
     runs = [str(trained_runs[k]) for k in ("maddpg_s0", "maddpg_s1", "imddpg_s0")]
     df = evaluate_crossplay(runs, ["flee", "still"], episodes=30, seed=SEED)
@@ -127,6 +136,7 @@ def test_cli_writes_outputs_with_names_as_given(trained_runs, tmp_path: Path, ca
         (["--pursuers", "greedy", "--evaders", "flee", "--episodes", "0"], "--episodes: 0"),
         (["--pursuers", "--evaders", "flee"], "--pursuers"),
         (["--pursuers", "greedy", "--evaders", "flee", "--set", "num_obstacles=-1"], "num_obst"),
+        (["--pursuers", "greedy", "--evaders", "flee", "--workers", "-1"], "--workers: -1"),
     ],
 )
 def test_cli_bad_input_exits_2(tmp_path, capsys, args, message) -> None:

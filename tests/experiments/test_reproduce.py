@@ -4,6 +4,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from pursuit.cli import main
 from pursuit.experiments import grid
@@ -109,7 +110,10 @@ def test_one_overall_bar_over_training_runs_then_evaluations(tmp_path: Path, mon
             progress({"name": s.name, "status": "done"})
         return SweepResult()
 
-    def evaluate_all(out, exps, seeds, scale, log, tick=None):
+    passed = {}
+
+    def evaluate_all(out, exps, seeds, scale, log, tick=None, workers=None):
+        passed["workers"] = workers  # the robustness/cross-play processes: reproduce's own
         for _ in range(rep.evaluations.steps(exps, seeds)):
             tick()
 
@@ -128,7 +132,8 @@ def test_one_overall_bar_over_training_runs_then_evaluations(tmp_path: Path, mon
         def write(self, text: str) -> None: ...
 
     bar = Bar()
-    reproduce(["all"], scale="smoke", seeds=2, out=tmp_path, progress=bar)
+    reproduce(["all"], scale="smoke", seeds=2, out=tmp_path, progress=bar, workers=3)
+    assert passed["workers"] == 3
     cells = {c.name(0) for x in ("exp1", "exp2", "ablation", "readings") for c in grid.cells(x)}
     runs = len(cells) * 2
     # exp3-5 over 3 cells each, every ablation and readings cell, robust and crossplay once
@@ -181,3 +186,23 @@ def test_the_bar_counts_the_episodes_of_runs_still_training(tmp_path: Path) -> N
         assert bar.n == 3.1
     assert bar.n == 3.0  # after training: finished runs only
     bar.close()
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--scale", "huge"], "--scale: 'huge' is not one of smoke, quick, paper"),
+        (["--seeds", "0"], "--seeds: 0 out of range; allowed [1, 100]"),
+        (["--batch-seeds", "0"], "--batch-seeds: 0 out of range; allowed [1, 1024]"),
+        (["--workers", "0"], "--workers: 0 out of range; allowed [1, 1024]"),
+        (["--workers", "-3"], "--workers: -3 out of range; allowed [1, 1024]"),
+    ],
+)
+def test_bad_input_exits_2_naming_it_before_anything_is_written(
+    tmp_path: Path, capsys, args: list[str], message: str
+) -> None:
+    out = tmp_path / "rep"
+    code = main(["reproduce", "exp1", "--out", str(out), "--no-progress", *args])
+    err = capsys.readouterr().err
+    assert code == 2 and message in err and "Traceback" not in err, err
+    assert not out.exists()

@@ -269,10 +269,35 @@ def test_config_validation_names_key_value_and_range(tmp_path: Path) -> None:
     assert cfg.levels("attack_pgd")[0] == ("mad", 0.0)
 
 
-def test_an_unknown_shift_field_fails_at_evaluation_naming_it() -> None:
+@pytest.mark.parametrize("workers", [1, 2])
+def test_an_unknown_shift_field_fails_at_evaluation_naming_it(workers: int) -> None:
+    """Also from a pool worker: the error reaches the caller whole (type, field, message)."""
     cfg = load_robustness({"families": ["shift"], "shift": {"obstacle_sped": [0.1]}})
     with pytest.raises(ConfigError, match=r"robustness\.shift\.obstacle_sped.*obstacle_speed"):
-        evaluate_robustness(["greedy"], "pursuers", "flee", episodes=5, config=cfg)
+        evaluate_robustness(["greedy"], "pursuers", "flee", episodes=5, config=cfg, workers=workers)
+
+
+def test_workers_give_the_same_rows_in_the_same_order(trained_runs) -> None:
+    """Two processes evaluate the jobs (every attack, noise and a shift; own, run-folder and
+    scripted opponents) and the DataFrame equals the one-process one exactly."""
+    runs = [str(trained_runs[k]) for k in ("maddpg_s0", "imddpg_s0", "maddpg_s1")]
+    cfg = load_robustness(
+        {
+            "families": ["obs_noise", "attack_sample", "attack_pgd", "shift"],
+            "obs_noise": [0.0, 0.5],
+            "attack_sample": [0.1],
+            "attack_pgd": [0.1],
+            "pgd_steps": 2,
+            "shift": {"num_obstacles": [3]},
+        }
+    )
+    for opponent in ("own", str(trained_runs["evaders_a2maddpg_s0"]), "random"):
+        one = evaluate_robustness(runs, "pursuers", opponent, episodes=12, seed=7, config=cfg)
+        two = evaluate_robustness(
+            runs, "pursuers", opponent, episodes=12, seed=7, config=cfg, workers=2
+        )
+        pd.testing.assert_frame_equal(one, two, check_exact=True)
+        assert one["success_rate"].nunique() > 1  # the rows differ: order matters
 
 
 # --------------------------------------------------------------------------- the command
@@ -308,6 +333,7 @@ def test_cli_writes_the_outputs_and_says_where(trained_runs, tmp_path: Path, cap
         (["--set", "obs_noise=[0, -0.5]"], "robustness.obs_noise[1]: -0.5 is out of range"),
         (["--set", "shift={num_obstacles=[-2]}"], "robustness.shift.num_obstacles[0]"),
         (["--opponent", "fleee"], "--opponent: 'fleee' is unknown; did you mean 'flee'?"),
+        (["--workers", "0"], "--workers: 0 out of range; allowed [1, 1024]"),
     ],
 )
 def test_cli_bad_input_exits_2_naming_it(trained_runs, tmp_path, capsys, args, message) -> None:

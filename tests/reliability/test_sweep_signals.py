@@ -175,3 +175,54 @@ def test_an_interrupt_while_the_env_pool_starts_lets_the_process_exit(
     kid = children.start([PY, "-c", RACE, *again], env={"PURSUIT_NUM_THREADS": "2"})
     assert kid.wait(60) == 0, kid.stderr()
     assert kid.stdout().split() == ["interrupted"] + (["reset", "again"] if again else [])
+
+
+def _pool_workers(parent: int) -> list[int]:
+    """The live spawned pool workers of ``parent`` (not its resource tracker)."""
+    found = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            ppid = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            cmd = (d / "cmdline").read_bytes()
+        except (OSError, ValueError, IndexError):
+            continue
+        if ppid == parent and b"spawn_main" in cmd and _alive(int(d.name)):
+            found.append(int(d.name))
+    return found
+
+
+@pytest.mark.parametrize("how", ["sigterm-parent", "sigint-group", "sigkill-parent"])
+def test_a_stopped_parallel_evaluation_exits_130_and_leaves_no_worker(
+    tmp_path: Path, children, how: str
+) -> None:
+    """`crossplay --workers 2` (robustness shares the pool): a stop signal ends it like a
+    one-process evaluation — one line, exit 130 — and every worker is gone, also when the
+    parent is killed outright and nobody is left to stop them."""
+    argv = ["crossplay", "--pursuers", "greedy", "random", "--evaders", "flee", "still"]
+    kid = children.start(
+        pursuit_cmd([*argv, "--episodes", "100000", "--workers", "2", "--out", str(tmp_path)])
+    )
+    workers = wait_for(
+        lambda: (lambda w: w if len(w) == 2 else None)(_pool_workers(kid.pid)),
+        120,
+        "two pool workers",
+        kid,
+        poll=0.05,
+    )
+    if how == "sigterm-parent":
+        kid.signal(signal.SIGTERM)
+    elif how == "sigint-group":
+        os.killpg(kid.pid, signal.SIGINT)
+    else:
+        kid.signal(signal.SIGKILL)
+    wait_for(kid.exited, 60, "the evaluation to exit")
+    wait_for(lambda: not any(_alive(p) for p in workers), 60, "the workers to exit")
+    code = kid.wait()
+    if how == "sigkill-parent":
+        assert code == -signal.SIGKILL
+    else:
+        assert code == 130, kid.stderr()
+        assert "pursuit: interrupted" in kid.stderr() and "Traceback" not in kid.stderr()
+    assert not (tmp_path / "crossplay.csv").exists()

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -25,7 +25,15 @@ from matplotlib.figure import Figure
 from pursuit.config import ScenarioConfig
 from pursuit.errors import UsageError
 from pursuit.experiments import paper
-from pursuit.experiments.players import common_scenario, contenders, one_torch_thread, summary
+from pursuit.experiments.parallel import check_workers, ordered_map
+from pursuit.experiments.players import (
+    Contender,
+    common_scenario,
+    contenders,
+    loaded,
+    one_torch_thread,
+    summary,
+)
 from pursuit.experiments.stats import fmt_ci, mean_intervals
 
 #: Columns of ``crossplay.csv``, in file order.
@@ -55,45 +63,65 @@ def evaluate_crossplay(
     scenario: str | Path | ScenarioConfig | None = None,
     overrides: Mapping[str, Any] | None = None,
     progress: bool = False,
+    workers: int = 1,
 ) -> pd.DataFrame:
     """One row per (pursuer, evader) pair (:data:`COLUMNS`): rates over ``episodes`` paired
     episodes, ``lo``/``hi`` the success rate's Wilson 95 % interval over episodes.
 
     ``pursuers``/``evaders``: run folders (their pursuer / evader team) or scripted names.
+    ``workers``: processes evaluating at once (the rows are the same for any number).
     """
     from tqdm.auto import tqdm
 
-    from pursuit.policies.evaluate import play, wilson_ci
-    from pursuit.seeding import eval_rng
-
     if not isinstance(episodes, int) or episodes < 1:
         raise UsageError(f"--episodes: {episodes!r} out of range; allowed [1, inf)")
+    check_workers(workers)
     ps = contenders(pursuers, "pursuer", "--pursuers")
     es = contenders(evaders, "evader", "--evaders")
     cfg = common_scenario(ps + es, scenario, overrides)
-    recs = []
     bar = tqdm(
         total=len(ps) * len(es) * episodes, unit="ep", disable=not progress, desc="crossplay"
     )
-    with one_torch_thread():
-        for p in ps:
-            for e in es:
-                bar.set_postfix_str(f"{Path(p.name).name} vs {Path(e.name).name}", refresh=False)
-                rng = eval_rng(seed)
-                rows = play(p.player(cfg, rng), e.player(cfg, rng), cfg, episodes, seed)
-                m = summary(rows)
-                ci = wilson_ci(int(np.sum(rows["success"])), episodes)
-                recs.append(
-                    {"pursuers": p.name, "evaders": e.name, "success_rate": m["success_rate"]}
-                    | {"lo": ci["lo"], "hi": ci["hi"], "episodes": episodes}
-                    | {"pursuers_algorithm": p.algorithm, "pursuers_seed": p.seed}
-                    | {"evaders_algorithm": e.algorithm, "evaders_seed": e.seed}
-                    | {k: m[k] for k in COLUMNS[10:]}
-                )
-                bar.update(episodes)
+
+    def finished(job: _Pair) -> None:
+        names = f"{Path(job.pursuers.name).name} vs {Path(job.evaders.name).name}"
+        bar.set_postfix_str(names, refresh=False)
+        bar.update(episodes)
+
+    work = [_Pair(p, e, cfg, episodes, seed) for p in ps for e in es]
+    recs = ordered_map(_pair, work, workers, done=finished)
     bar.close()
     df = pd.DataFrame(recs, columns=list(COLUMNS))
     return df.astype({"pursuers_seed": "Int64", "evaders_seed": "Int64"})
+
+
+class _Pair(NamedTuple):
+    """One (pursuer, evader) evaluation of :func:`evaluate_crossplay`: a pool worker's job."""
+
+    pursuers: Contender
+    evaders: Contender
+    cfg: ScenarioConfig
+    episodes: int
+    seed: int
+
+
+def _pair(job: _Pair) -> dict[str, Any]:
+    from pursuit.policies.evaluate import play, wilson_ci
+    from pursuit.seeding import eval_rng
+
+    p, e, cfg, episodes = loaded(job.pursuers), loaded(job.evaders), job.cfg, job.episodes
+    rng = eval_rng(job.seed)
+    with one_torch_thread():
+        rows = play(p.player(cfg, rng), e.player(cfg, rng), cfg, episodes, job.seed)
+    m = summary(rows)
+    ci = wilson_ci(int(np.sum(rows["success"])), episodes)
+    return (
+        {"pursuers": p.name, "evaders": e.name, "success_rate": m["success_rate"]}
+        | {"lo": ci["lo"], "hi": ci["hi"], "episodes": episodes}
+        | {"pursuers_algorithm": p.algorithm, "pursuers_seed": p.seed}
+        | {"evaders_algorithm": e.algorithm, "evaders_seed": e.seed}
+        | {k: m[k] for k in COLUMNS[10:]}
+    )
 
 
 def _one_way(g: pd.DataFrame, col: str) -> list[list[float]]:

@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from pursuit.experiments.grid import SCALE_SPECS, Cell, cells
+from pursuit.experiments.parallel import check_workers
 from pursuit.policies.scripted import SCRIPTED
 from pursuit.training.runs import DONE
 
@@ -67,8 +68,10 @@ def evaluate_all(
     scale: str,
     log: Callable[[str], None] = print,
     tick: Callable[[], None] | None = None,
+    workers: int | None = None,
 ) -> None:
-    """Every evaluation the requested experiments need (nothing trains here)."""
+    """Every evaluation the requested experiments need (nothing trains here); the robustness
+    and cross-play suites on ``workers`` processes (default: the number of cores)."""
     episodes = SCALE_SPECS[scale].eval_episodes
     ticker = tick or (lambda: None)
     if "exp3" in exps:
@@ -79,10 +82,10 @@ def evaluate_all(
             for _cell, run_dir in _each(out, cells(PAIRED[x]), seeds, ticker):
                 _paired(out / "eval" / x, run_dir, episodes, log)
     if "robust" in exps:
-        robust(out, seeds, episodes, with_ablation="ablation" in exps, log=log)
+        robust(out, seeds, episodes, with_ablation="ablation" in exps, log=log, workers=workers)
         ticker()
     if "crossplay" in exps:
-        crossplay(out, seeds, episodes, log)
+        crossplay(out, seeds, episodes, log, workers)
         ticker()
 
 
@@ -156,6 +159,7 @@ def robust(
     episodes: int,
     with_ablation: bool = False,
     log: Callable[[str], None] = print,
+    workers: int | None = None,
 ) -> None:
     """The default robustness suite (every family) on each side's runs, against their own
     trained opponents."""
@@ -168,7 +172,14 @@ def robust(
         if not runs or (not stale(target, runs) and _same_runs(target, runs)):
             continue
         log(f"  robust: {side} of {len(runs)} runs under every perturbation family")
-        df = evaluate_robustness(runs, side=side, episodes=episodes, seed=EVAL_SEED, log=log)
+        df = evaluate_robustness(
+            runs,
+            side=side,
+            episodes=episodes,
+            seed=EVAL_SEED,
+            log=log,
+            workers=check_workers(workers),
+        )
         write_robustness(df, folder, name=side)
 
 
@@ -181,7 +192,11 @@ def _same_runs(target: Path, runs: Sequence[Path]) -> bool:
 
 
 def crossplay(
-    out: Path, seeds: Sequence[int], episodes: int, log: Callable[[str], None] = print
+    out: Path,
+    seeds: Sequence[int],
+    episodes: int,
+    log: Callable[[str], None] = print,
+    workers: int | None = None,
 ) -> None:
     """Every exp1 pursuer policy and scripted player against every exp2 evader policy and
     scripted player."""
@@ -197,7 +212,9 @@ def crossplay(
     log(f"  crossplay: {len(pursuers) + 4} pursuer players × {len(evaders) + 4} evader players")
     players_p = [str(d) for d in pursuers] + list(SCRIPTED)
     players_e = [str(d) for d in evaders] + list(SCRIPTED)
-    df = evaluate_crossplay(players_p, players_e, episodes=episodes, seed=EVAL_SEED)
+    df = evaluate_crossplay(
+        players_p, players_e, episodes=episodes, seed=EVAL_SEED, workers=check_workers(workers)
+    )
     write_crossplay(df, target.parent)
 
 

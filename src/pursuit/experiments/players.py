@@ -47,6 +47,10 @@ class Contender:
     scenario: ScenarioConfig | None  # the run's training scenario
     policy: Any = field(default=None, repr=False)  # pursuit.policies.policy.Policy, lazily
 
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickled (for a pool worker) without the loaded policy, which reloads there."""
+        return {**self.__dict__, "policy": None}
+
     @property
     def is_run(self) -> bool:
         return self.scenario is not None
@@ -80,6 +84,27 @@ class Contender:
             )
         p = policy.team(self.team)
         return p if self.team in policy.learner.teams else copy.deepcopy(p)
+
+
+#: A pool worker's loaded run folders, by name: its jobs arrive pickled, without policies.
+#: (A worker lives for one evaluation; the calling process never caches.)
+_LOADED: dict[str, Any] = {}
+
+
+def loaded(c: Contender) -> Contender:
+    """``c`` with its policy loaded: in a pool worker once per run folder, else once per
+    Contender (:meth:`Contender.load`)."""
+    from pursuit.experiments.parallel import in_worker
+
+    if not c.is_run:
+        return c
+    if in_worker():
+        if c.policy is None:
+            c.policy = _LOADED.get(c.name)
+        _LOADED[c.name] = c.load()
+    else:
+        c.load()
+    return c
 
 
 def contender(spec: str | Path, team: str, flag: str) -> Contender:

@@ -34,6 +34,7 @@ from pursuit.errors import UsageError
 from pursuit.experiments import evaluations
 from pursuit.experiments.evaluations import EVAL_SEED
 from pursuit.experiments.grid import SCALES, training_specs
+from pursuit.experiments.parallel import check_workers
 from pursuit.experiments.sweep import Backend, run_sweep
 from pursuit.training.runs import FolderLock
 
@@ -122,6 +123,8 @@ def reproduce(
         raise UsageError(f"--seeds: {seeds!r} out of range; allowed [1, 100]")
     if batch is not None and (isinstance(batch, bool) or not 1 <= batch <= 1024):
         raise UsageError(f"--batch-seeds: {batch!r} out of range; allowed [1, 1024]")
+    if workers is not None:
+        check_workers(workers)
     exps = expand(exps)
     out = Path(out)
     with FolderLock(out, "reproduction folder"):
@@ -187,7 +190,9 @@ def _reproduce(
             )
         say(f"training finished in {time.perf_counter() - start:.0f} s; evaluating")
         t_eval = time.perf_counter()
-        evaluations.evaluate_all(out, exps, seed_list, scale, say, tick=lambda: bar.update(1))
+        evaluations.evaluate_all(
+            out, exps, seed_list, scale, say, tick=lambda: bar.update(1), workers=workers
+        )
         _record_time(out, exps, time.perf_counter() - start, time.perf_counter() - t_eval)
     finally:
         if bar is not progress:

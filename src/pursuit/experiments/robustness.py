@@ -17,15 +17,16 @@ from __future__ import annotations
 
 import types
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any, Literal, get_args
+from typing import Any, Literal, NamedTuple, get_args
 
 import pandas as pd
 
 from pursuit.config import NONNEG, POSITIVE, Bound, ScenarioConfig, build, load_scenario, read_toml
 from pursuit.config.schema import _deep_merge, spec
 from pursuit.errors import ConfigError, UsageError
+from pursuit.experiments.parallel import check_workers, ordered_map
 from pursuit.experiments.players import (
     METRICS,
     Contender,
@@ -33,6 +34,7 @@ from pursuit.experiments.players import (
     common_scenario,
     contender,
     contenders,
+    loaded,
     one_torch_thread,
     summary,
 )
@@ -117,6 +119,11 @@ class RobustnessConfig:
         if not self.pgd_attacks:
             raise ConfigError("pgd_attacks", "empty; allowed: mad, min_q")
 
+    def __reduce__(self) -> tuple[Any, tuple[dict[str, Any]]]:
+        # For a pool worker: a read-only ``shift`` (the default's mapping proxy) won't pickle.
+        kw = {f.name: getattr(self, f.name) for f in fields(self)}
+        return (_config, ({**kw, "shift": dict(self.shift)},))
+
     def levels(self, family: str) -> list[tuple[str, float]]:
         """(variant, level) pairs of ``family``, in sweep order."""
         if family == "shift":
@@ -157,6 +164,10 @@ def shifted(cfg: ScenarioConfig, key: str, value: float) -> ScenarioConfig:
         return load_scenario(cfg, **node)
     except ConfigError as exc:
         raise ConfigError(f"robustness.shift.{key}", exc.message) from None
+
+
+def _config(kw: dict[str, Any]) -> RobustnessConfig:
+    return RobustnessConfig(**kw)
 
 
 # --------------------------------------------------------------------------- evaluation
@@ -212,12 +223,15 @@ def evaluate_robustness(
     scenario: str | Path | ScenarioConfig | None = None,
     progress: bool = False,
     log: Any = print,
+    workers: int = 1,
 ) -> pd.DataFrame:
     """Rows of ``robustness.csv`` (:data:`COLUMNS`): one per run × family × level, plus each
     run's clean evaluation and its worst attack per ε (family ``attack_worst``).
 
     ``side``: "pursuers" | "evaders", the team evaluated (and perturbed) of every run.
     ``opponent``: "own" (each run's own other team), a run folder or a scripted name.
+    ``workers``: processes evaluating at once (:func:`pursuit.experiments.parallel.ordered_map`;
+    the rows are the same for any number).
     """
     from tqdm.auto import tqdm
 
@@ -226,6 +240,7 @@ def evaluate_robustness(
         raise UsageError(f"--side: {side!r} is not one of pursuers, evaders")
     if not isinstance(episodes, int) or episodes < 1:
         raise UsageError(f"--episodes: {episodes!r} out of range; allowed [1, inf)")
+    check_workers(workers)
     team = SIDES[side]
     other = "evader" if team == "pursuer" else "pursuer"
     victims = contenders(runs, team, "--runs")
@@ -239,21 +254,49 @@ def evaluate_robustness(
         if skipped:
             log(f"robustness: {', '.join(skipped)} skipped for {v.name}: no networks to attack")
         jobs += [(v, o, t) for t in tasks(cfg, fams)]
-    rows: list[dict[str, Any]] = []
     bar = tqdm(total=len(jobs) * episodes, unit="ep", disable=not progress, desc="robustness")
-    with one_torch_thread():
-        for v, o, t in jobs:
-            bar.set_postfix_str(f"{Path(v.name).name} {t[0]} {t[1]} {t[2]:g}", refresh=False)
-            m = evaluate_one(v, o, base, t, cfg, episodes, seed)
-            rows.append(
-                {"family": t[0], "variant": t[1], "level": t[2], "algorithm": v.algorithm}
-                | {"seed": v.seed, "run": v.name, "side": side, "opponent": o.name}
-                | {"episodes": episodes, **m, "worst_of": ""}
-            )
-            bar.update(episodes)
+
+    def finished(job: _Job) -> None:
+        t = job.task
+        bar.set_postfix_str(f"{Path(job.victim.name).name} {t[0]} {t[1]} {t[2]:g}", refresh=False)
+        bar.update(episodes)
+
+    own = str(opponent) == "own"
+    work = [_Job(v, o, own, base, t, cfg, episodes, seed) for v, o, t in jobs]
+    got = ordered_map(_job, work, workers, done=finished)
     bar.close()
+    rows = [
+        {"family": t[0], "variant": t[1], "level": t[2], "algorithm": v.algorithm}
+        | {"seed": v.seed, "run": v.name, "side": side, "opponent": o.name}
+        | {"episodes": episodes, **m, "worst_of": ""}
+        for (v, o, t), m in zip(jobs, got)
+    ]
     df = pd.DataFrame(rows, columns=list(COLUMNS)).astype({"seed": "Int64"})
     return with_worst_case(df)
+
+
+class _Job(NamedTuple):
+    """One evaluation of :func:`evaluate_robustness`: a pool worker's unit of work."""
+
+    victim: Contender
+    opponent: Contender
+    own: bool  # the opponent is the victim run's own other team
+    base: ScenarioConfig
+    task: tuple[str, str, float]
+    cfg: RobustnessConfig
+    episodes: int
+    seed: int
+
+
+def _job(job: _Job) -> dict[str, float]:
+    victim = loaded(job.victim)
+    opponent = job.opponent
+    if job.own:  # the same run folder: one load serves both teams
+        opponent.policy = victim.policy
+    with one_torch_thread():
+        return evaluate_one(
+            victim, loaded(opponent), job.base, job.task, job.cfg, job.episodes, job.seed
+        )
 
 
 def _opponents(victims: list[Contender], team: str, opponent: str | Path) -> list[Contender]:

@@ -40,6 +40,7 @@ from typing import Any, Literal
 from pursuit.config import to_dict
 from pursuit.config.run import RunConfig, load_run
 from pursuit.errors import EXIT_INTERRUPTED, Interrupted, UsageError
+from pursuit.experiments.parallel import check_workers
 from pursuit.signals import SignalScope
 from pursuit.training.runs import CONFIG, DONE
 
@@ -279,7 +280,7 @@ def run_sweep(
         raise UsageError(f"sweep: run names must be unique, got {names}")
     runs_dir = Path(runs_dir)
     runs_dir.mkdir(parents=True, exist_ok=True)
-    workers = max(1, workers or os.cpu_count() or 1)
+    workers = check_workers(workers)
     if backend not in ("local", "ray"):
         raise UsageError(f"--backend: {backend!r} is not one of 'local', 'ray'")
     planned = schedule(plan_jobs(specs, runs_dir, batch), runs_dir)

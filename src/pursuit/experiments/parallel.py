@@ -1,0 +1,121 @@
+"""Independent evaluation jobs on several processes, results in submission order.
+
+``pursuit robustness --workers N`` and ``pursuit crossplay --workers N`` (and a
+reproduction's robustness and cross-play steps) hand their jobs to :func:`ordered_map`.
+Every job seeds its own generators from the evaluation seed, so the rows are the same,
+in the same order, for any number of workers (tests check it bit for bit).
+
+Workers are fresh interpreters ("spawn": no forked torch or numba thread pools), each
+with its share of the cores for the environment's threads. They ignore SIGINT and SIGTERM:
+the parent gets them, kills the workers at once (an evaluation has nothing to save) and
+re-raises, so a command ends with the usual "pursuit: interrupted" (exit 130). A worker
+whose parent is gone (``kill -9``) exits by itself within a second.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import threading
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from multiprocessing import get_context
+from typing import Any, TypeVar
+
+from pursuit.errors import UsageError
+
+T = TypeVar("T")
+R = TypeVar("R")
+
+
+def check_workers(workers: Any, flag: str = "--workers") -> int:
+    """``workers`` as a positive int (None: the number of cores); anything else is a
+    UsageError naming ``flag``, the value and the allowed range."""
+    if workers is None:
+        return max(1, os.cpu_count() or 1)
+    if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= 1024:
+        raise UsageError(f"{flag}: {workers!r} out of range; allowed [1, 1024]")
+    return workers
+
+
+_IN_WORKER = False
+STOPS = {signal.SIGINT, signal.SIGTERM}
+
+
+def in_worker() -> bool:
+    """True in a process that :func:`ordered_map` started."""
+    return _IN_WORKER
+
+
+def _watch_parent(parent: int) -> None:
+    while os.getppid() == parent:
+        time.sleep(0.5)
+    os._exit(130)
+
+
+def _init(parent: int, threads: int) -> None:
+    global _IN_WORKER
+    _IN_WORKER = True
+    # A terminal's Ctrl-C or a group's SIGTERM reaches the workers too: the parent alone
+    # decides (it kills them), so a job never dies half-way into an error it would report.
+    for sig in STOPS:
+        signal.signal(sig, signal.SIG_IGN)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, STOPS)  # blocked since the spawn (below)
+    os.environ["PURSUIT_NUM_THREADS"] = str(threads)
+    threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
+
+
+def ordered_map(
+    fn: Callable[[T], R],
+    items: Sequence[T],
+    workers: int = 1,
+    done: Callable[[T], None] | None = None,
+) -> list[R]:
+    """``[fn(x) for x in items]``, on up to ``workers`` processes when there is more than
+    one job (``fn`` and the items must pickle). ``done(x)`` runs in this process as each
+    job finishes (a progress bar). A job's exception is raised here, the other jobs
+    cancelled; so is Ctrl-C or SIGTERM (KeyboardInterrupt), after the workers are killed."""
+    tick = done or (lambda x: None)
+    n = min(check_workers(workers), len(items))
+    if n <= 1:
+        out = []
+        for x in items:
+            out.append(fn(x))
+            tick(x)
+        return out
+    threads = max(1, (os.cpu_count() or 1) // n)
+    pool = ProcessPoolExecutor(
+        max_workers=n,
+        mp_context=get_context("spawn"),
+        initializer=_init,
+        initargs=(os.getpid(), threads),
+    )
+    futures: list[Future[R]] = []
+    try:
+        # The workers start in submit(). Until their initializer ignores the stop signals,
+        # a group's Ctrl-C would kill one mid-import with a traceback: they start with the
+        # signals blocked (a mask survives exec), as multiprocessing's resource tracker does.
+        # Here the signals wait, pending, until the mask is restored.
+        mask = signal.pthread_sigmask(signal.SIG_BLOCK, STOPS)
+        try:
+            futures = [pool.submit(fn, x) for x in items]
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+        index = {f: i for i, f in enumerate(futures)}
+        pending = set(futures)
+        while pending:
+            finished, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
+            for f in finished:
+                f.result()  # a job's error ends the map now, not after the others
+                tick(items[index[f]])
+        return [f.result() for f in futures]
+    except BaseException:
+        for pid in list(getattr(pool, "_processes", None) or {}):
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGKILL)
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    finally:
+        pool.shutdown(wait=True)
