@@ -52,3 +52,14 @@ def test_bad_workers_name_the_flag_value_and_range(bad: object) -> None:
 
 def test_no_workers_means_every_core() -> None:
     assert check_workers(None) >= 1 and check_workers(4) == 4
+
+
+def test_a_reproduction_starts_a_pool_only_for_work_that_pays_for_it() -> None:
+    from pursuit.experiments.evaluations import POOL_MIN_EPISODES, pool_size
+
+    assert pool_size(2, 6 * 42 * 100) == 1  # the smoke suite: workers would cost more
+    assert pool_size(2, 30 * 42 * 1000) == 2  # the quick / paper suite
+    assert pool_size(8, 2 * POOL_MIN_EPISODES + 1) == 2  # never a worker with too little
+    assert pool_size(1, 10**9) == 1
+    with pytest.raises(UsageError, match="--workers: 0"):
+        pool_size(0, 10**9)

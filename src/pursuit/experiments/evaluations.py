@@ -140,6 +140,18 @@ def _paired(folder: Path, run_dir: Path, episodes: int, log: Callable[[str], Non
     log(f"  {folder.name}: evaluated {run_dir.name}")
 
 
+#: Evaluation episodes per pool worker below which a reproduction's robustness or cross-play
+#: step stays in one process: a worker takes seconds to start (torch, the numba caches),
+#: worth a few thousand episodes; 50,000 is about 40 s of one core's evaluation here.
+POOL_MIN_EPISODES = 50_000
+
+
+def pool_size(workers: int | None, episodes: int) -> int:
+    """Processes for ``episodes`` episodes of evaluation: ``workers`` (default: the cores),
+    fewer where a worker would get less than :data:`POOL_MIN_EPISODES`."""
+    return max(1, min(check_workers(workers), episodes // POOL_MIN_EPISODES))
+
+
 def robust_runs(out: Path, seeds: Sequence[int], with_ablation: bool) -> dict[str, list[Path]]:
     """The runs of the robustness suite, by side: exp1 pursuers (and the ablation variants'
     at their default strengths), exp2 evaders."""
@@ -163,8 +175,15 @@ def robust(
 ) -> None:
     """The default robustness suite (every family) on each side's runs, against their own
     trained opponents."""
-    from pursuit.experiments.robustness import evaluate_robustness
+    from pursuit.experiments.robustness import (
+        FAMILIES,
+        RobustnessConfig,
+        evaluate_robustness,
+        tasks,
+    )
     from pursuit.experiments.robustness_view import write_robustness
+
+    per_run = len(tasks(RobustnessConfig(), FAMILIES)) * episodes
 
     folder = out / "eval" / "robust"
     for side, runs in robust_runs(out, seeds, with_ablation).items():
@@ -178,7 +197,7 @@ def robust(
             episodes=episodes,
             seed=EVAL_SEED,
             log=log,
-            workers=check_workers(workers),
+            workers=pool_size(workers, len(runs) * per_run),
         )
         write_robustness(df, folder, name=side)
 
@@ -212,9 +231,8 @@ def crossplay(
     log(f"  crossplay: {len(pursuers) + 4} pursuer players × {len(evaders) + 4} evader players")
     players_p = [str(d) for d in pursuers] + list(SCRIPTED)
     players_e = [str(d) for d in evaders] + list(SCRIPTED)
-    df = evaluate_crossplay(
-        players_p, players_e, episodes=episodes, seed=EVAL_SEED, workers=check_workers(workers)
-    )
+    n = pool_size(workers, len(players_p) * len(players_e) * episodes)
+    df = evaluate_crossplay(players_p, players_e, episodes=episodes, seed=EVAL_SEED, workers=n)
     write_crossplay(df, target.parent)
 
 
