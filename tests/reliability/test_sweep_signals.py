@@ -226,3 +226,27 @@ def test_a_stopped_parallel_evaluation_exits_130_and_leaves_no_worker(
         assert code == 130, kid.stderr()
         assert "pursuit: interrupted" in kid.stderr() and "Traceback" not in kid.stderr()
     assert not (tmp_path / "crossplay.csv").exists()
+
+
+SLEEPING_MAP = """
+import time
+from pursuit.experiments.parallel import ordered_map
+ordered_map(time.sleep, [600.0] * 3, 2)
+"""
+
+
+def test_sigterm_with_its_default_action_still_kills_the_pool_first(children) -> None:
+    """From the API, outside the CLI: SIGTERM keeps its default action (the process dies
+    by it) — after the pool's workers are killed, not leaving them sleeping on."""
+    kid = children.start([PY, "-c", SLEEPING_MAP])
+    workers = wait_for(
+        lambda: (lambda w: w if len(w) == 2 else None)(_pool_workers(kid.pid)),
+        120,
+        "two pool workers",
+        kid,
+        poll=0.05,
+    )
+    kid.signal(signal.SIGTERM)
+    wait_for(kid.exited, 60, "the process to exit")
+    wait_for(lambda: not any(_alive(p) for p in workers), 60, "the workers to exit")
+    assert kid.wait() == -signal.SIGTERM, kid.stderr()

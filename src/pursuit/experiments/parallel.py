@@ -7,9 +7,9 @@ in the same order, for any number of workers (tests check it bit for bit).
 
 Workers are fresh interpreters ("spawn": no forked torch or numba thread pools), each
 with its share of the cores for the environment's threads. They ignore SIGINT and SIGTERM:
-the parent gets them, kills the workers at once (an evaluation has nothing to save) and
-re-raises, so a command ends with the usual "pursuit: interrupted" (exit 130). A worker
-whose parent is gone (``kill -9``) exits by itself within a second.
+the parent notes them, kills the workers at once (an evaluation has nothing to save) and
+then lets the signal do what it would have done (the CLI: "pursuit: interrupted", exit
+130). A worker whose parent is gone (``kill -9``) exits by itself within a second.
 """
 
 from __future__ import annotations
@@ -20,11 +20,12 @@ import signal
 import threading
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
-from multiprocessing import get_context
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from multiprocessing import active_children, get_context
 from typing import Any, TypeVar
 
 from pursuit.errors import UsageError
+from pursuit.signals import SignalScope
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -76,7 +77,8 @@ def ordered_map(
     """``[fn(x) for x in items]``, on up to ``workers`` processes when there is more than
     one job (``fn`` and the items must pickle). ``done(x)`` runs in this process as each
     job finishes (a progress bar). A job's exception is raised here, the other jobs
-    cancelled; so is Ctrl-C or SIGTERM (KeyboardInterrupt), after the workers are killed."""
+    cancelled. SIGINT or SIGTERM kills the workers, then acts as it would have without the
+    pool (under Python's Ctrl-C handler or the CLI's SIGTERM one: KeyboardInterrupt)."""
     tick = done or (lambda x: None)
     n = min(check_workers(workers), len(items))
     if n <= 1:
@@ -86,36 +88,76 @@ def ordered_map(
             tick(x)
         return out
     threads = max(1, (os.cpu_count() or 1) // n)
-    pool = ProcessPoolExecutor(
-        max_workers=n,
-        mp_context=get_context("spawn"),
-        initializer=_init,
-        initargs=(os.getpid(), threads),
-    )
-    futures: list[Future[R]] = []
-    try:
-        # The workers start in submit(). Until their initializer ignores the stop signals,
-        # a group's Ctrl-C would kill one mid-import with a traceback: they start with the
-        # signals blocked (a mask survives exec), as multiprocessing's resource tracker does.
-        # Here the signals wait, pending, until the mask is restored.
-        mask = signal.pthread_sigmask(signal.SIG_BLOCK, STOPS)
+    with _Stop() as stop:
+        pool = ProcessPoolExecutor(
+            max_workers=n,
+            mp_context=get_context("spawn"),
+            initializer=_init,
+            initargs=(os.getpid(), threads),
+        )
+        before = set(active_children())
         try:
-            futures = [pool.submit(fn, x) for x in items]
-        finally:
-            signal.pthread_sigmask(signal.SIG_SETMASK, mask)
-        index = {f: i for i, f in enumerate(futures)}
-        pending = set(futures)
-        while pending:
-            finished, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
-            for f in finished:
-                f.result()  # a job's error ends the map now, not after the others
-                tick(items[index[f]])
-        return [f.result() for f in futures]
-    except BaseException:
-        for pid in list(getattr(pool, "_processes", None) or {}):
-            with contextlib.suppress(ProcessLookupError):
-                os.kill(pid, signal.SIGKILL)
-        pool.shutdown(wait=False, cancel_futures=True)
-        raise
-    finally:
-        pool.shutdown(wait=True)
+            # The workers start in submit(). Until their initializer ignores the stop
+            # signals, a group's Ctrl-C would kill one mid-import with a traceback: they
+            # start with the signals blocked (a mask survives exec), as multiprocessing's
+            # resource tracker does.
+            mask = signal.pthread_sigmask(signal.SIG_BLOCK, STOPS)
+            try:
+                futures = [pool.submit(fn, x) for x in items]
+            finally:
+                signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+            index = {f: i for i, f in enumerate(futures)}
+            pending = set(futures)
+            while pending and stop.signum is None:
+                finished, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
+                for f in finished:
+                    f.result()  # a job's error ends the map now, not after the others
+                    tick(items[index[f]])
+            if stop.signum is None:
+                out = [f.result() for f in futures]
+                pool.shutdown(wait=True)
+                return out
+        except BaseException:
+            _kill(pool, before)
+            raise
+        _kill(pool, before)
+    _resignal(stop)  # outside the scope: the signal does what it would have done here
+    raise KeyboardInterrupt  # (a handler that returned: the results are lost all the same)
+
+
+class _Stop(SignalScope):
+    """SIGINT/SIGTERM while a pool evaluates: only noted, so that no KeyboardInterrupt can
+    land inside the pool's own bookkeeping (a worker started but not yet registered would
+    outlive the kill); the map's loop sees it within 0.2 s."""
+
+    signum: int | None = None
+
+    def _handle(self, signum: int, frame: object) -> None:
+        if self.signum is None and self._old.get(signum) != signal.SIG_IGN:
+            self.signum = signum
+
+    def previous(self) -> Any:
+        return self._old.get(self.signum) if self.signum is not None else None
+
+
+def _kill(pool: ProcessPoolExecutor, before: set[Any]) -> None:
+    """SIGKILL every worker of ``pool`` (also one it started and had not registered)."""
+    procs = {p.pid for p in set(active_children()) - before if p.pid is not None}
+    procs |= set(getattr(pool, "_processes", None) or {})
+    for pid in procs:
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(pid, signal.SIGKILL)
+    pool.shutdown(wait=False, cancel_futures=True)
+
+
+def _resignal(stop: _Stop) -> None:
+    """Do what ``stop.signum`` would have done without the scope: call the handler that was
+    there (Python's Ctrl-C one, the CLI's SIGTERM one: KeyboardInterrupt), or for the
+    default action, deliver the signal again."""
+    old, signum = stop.previous(), stop.signum
+    assert signum is not None
+    if callable(old):
+        old(signum, None)
+    elif old == signal.SIG_DFL:
+        os.kill(os.getpid(), signum)
+        time.sleep(1.0)  # the default action (termination) lands here
