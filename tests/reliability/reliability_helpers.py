@@ -132,6 +132,15 @@ def wait_for(
         time.sleep(poll)
 
 
+def _terminal_signals() -> None:
+    """In the child before exec: SIGINT and SIGTERM at their default, as under a terminal.
+    A launcher may have left them ignored — a non-interactive shell's background job (`cmd
+    &`, e.g. a CI script) ignores SIGINT — and an ignored SIGINT stays ignored by Python
+    and by pursuit, which would make every Ctrl-C test wait for nothing."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
 class Child:
     """A child process in its own process group; stdout/stderr go to files (no pipe stalls)."""
 
@@ -147,6 +156,7 @@ class Child:
                 stdin=subprocess.DEVNULL,
                 env=env,
                 start_new_session=True,
+                preexec_fn=_terminal_signals,
             )
         self.pid = self.popen.pid
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import time
 from pathlib import Path
 
 import pytest
@@ -193,6 +194,17 @@ def _pool_workers(parent: int) -> list[int]:
     return found
 
 
+def _exits_or_dumps(kid, timeout: float) -> None:
+    """Wait for ``kid`` to exit; if it does not, fail with every thread's stack (the child
+    runs with faulthandler on, which dumps them on SIGABRT)."""
+    try:
+        wait_for(kid.exited, timeout, "the evaluation to exit")
+    except AssertionError:
+        kid.signal(signal.SIGABRT)
+        time.sleep(3)
+        raise AssertionError(f"still running after {timeout} s:\n{kid.stderr()[-6000:]}") from None
+
+
 @pytest.mark.parametrize("how", ["sigterm-parent", "sigint-group", "sigkill-parent"])
 def test_a_stopped_parallel_evaluation_exits_130_and_leaves_no_worker(
     tmp_path: Path, children, how: str
@@ -202,7 +214,8 @@ def test_a_stopped_parallel_evaluation_exits_130_and_leaves_no_worker(
     parent is killed outright and nobody is left to stop them."""
     argv = ["crossplay", "--pursuers", "greedy", "random", "--evaders", "flee", "still"]
     kid = children.start(
-        pursuit_cmd([*argv, "--episodes", "100000", "--workers", "2", "--out", str(tmp_path)])
+        pursuit_cmd([*argv, "--episodes", "100000", "--workers", "2", "--out", str(tmp_path)]),
+        env={"PYTHONFAULTHANDLER": "1"},
     )
     workers = wait_for(
         lambda: (lambda w: w if len(w) == 2 else None)(_pool_workers(kid.pid)),
@@ -217,7 +230,7 @@ def test_a_stopped_parallel_evaluation_exits_130_and_leaves_no_worker(
         os.killpg(kid.pid, signal.SIGINT)
     else:
         kid.signal(signal.SIGKILL)
-    wait_for(kid.exited, 60, "the evaluation to exit")
+    _exits_or_dumps(kid, 60)
     wait_for(lambda: not any(_alive(p) for p in workers), 60, "the workers to exit")
     code = kid.wait()
     if how == "sigkill-parent":
