@@ -194,6 +194,17 @@ def _pool_workers(parent: int) -> list[int]:
     return found
 
 
+def _two_pool_workers(kid) -> list[int]:
+    """Once ``kid`` has started both of its pool workers: their pids."""
+    return wait_for(
+        lambda: (lambda w: w if len(w) == 2 else None)(_pool_workers(kid.pid)),
+        120,
+        "two pool workers",
+        kid,
+        poll=0.05,
+    )
+
+
 def _exits_or_dumps(kid, timeout: float) -> None:
     """Wait for ``kid`` to exit; if it does not, fail with every thread's stack (the child
     runs with faulthandler on, which dumps them on SIGABRT)."""
@@ -217,13 +228,7 @@ def test_a_stopped_parallel_evaluation_exits_130_and_leaves_no_worker(
         pursuit_cmd([*argv, "--episodes", "100000", "--workers", "2", "--out", str(tmp_path)]),
         env={"PYTHONFAULTHANDLER": "1"},
     )
-    workers = wait_for(
-        lambda: (lambda w: w if len(w) == 2 else None)(_pool_workers(kid.pid)),
-        120,
-        "two pool workers",
-        kid,
-        poll=0.05,
-    )
+    workers = _two_pool_workers(kid)
     if how == "sigterm-parent":
         kid.signal(signal.SIGTERM)
     elif how == "sigint-group":
@@ -252,13 +257,7 @@ def test_sigterm_with_its_default_action_still_kills_the_pool_first(children) ->
     """From the API, outside the CLI: SIGTERM keeps its default action (the process dies
     by it) — after the pool's workers are killed, not leaving them sleeping on."""
     kid = children.start([PY, "-c", SLEEPING_MAP])
-    workers = wait_for(
-        lambda: (lambda w: w if len(w) == 2 else None)(_pool_workers(kid.pid)),
-        120,
-        "two pool workers",
-        kid,
-        poll=0.05,
-    )
+    workers = _two_pool_workers(kid)
     kid.signal(signal.SIGTERM)
     wait_for(kid.exited, 60, "the process to exit")
     wait_for(lambda: not any(_alive(p) for p in workers), 60, "the workers to exit")
