@@ -4,11 +4,13 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from pursuit.cli import main
 from pursuit.experiments import grid
 from pursuit.experiments.reproduce import reproduce
+from pursuit.policies.scripted import SCRIPTED
 
 FILES = [
     "report.md",
@@ -56,14 +58,31 @@ def test_reproduce_all_smoke_end_to_end_and_resume(tmp_path: Path) -> None:
     assert {r.name for r in runs if r.is_dir()} == cells  # shared cells trained once
     assert len(list((out / "eval" / "ablation").glob("*.csv"))) == len(grid.cells("ablation"))
     assert len(list((out / "eval" / "readings").glob("*.csv"))) == 6
-    stamps = {
-        p: p.stat().st_mtime_ns for r in runs if r.is_dir() for p in r.rglob("*") if p.is_file()
-    }
-    evals = {p: p.stat().st_mtime_ns for p in (out / "eval").rglob("*") if p.is_file()}
-    res = reproduce(["all"], scale="smoke", seeds=1, out=out, log=lambda *_: None)
+    for csv, cols in [
+        ("eval/robust/pursuers.csv", ["run", "opponent"]),
+        ("eval/robust/evaders.csv", ["run", "opponent"]),
+        ("eval/crossplay/crossplay.csv", ["pursuers", "evaders"]),
+    ]:  # players named inside the folder, not by this machine's paths
+        names = set(pd.read_csv(out / csv)[cols].astype(str).to_numpy().ravel())
+        assert names and all(n.startswith("runs/") or n in SCRIPTED for n in names), csv
+        assert not any(str(tmp_path) in n for n in names), csv
+    for md in ("robust/pursuers.md", "crossplay/crossplay.md"):
+        assert str(tmp_path) not in (out / md).read_text(), md
+
+    def stamped(root: Path, top: str) -> dict[Path, int]:  # files in the folders of ``top``
+        return {
+            p.relative_to(root): p.stat().st_mtime_ns
+            for p in (root / top).glob("*/**/*")
+            if p.is_file()
+        }
+
+    stamps, evals = stamped(out, "runs"), stamped(out, "eval")
+    moved = out.rename(tmp_path / "moved")  # a reproduction folder can move, or be renamed
+    res = reproduce(["all"], scale="smoke", seeds=1, out=moved, log=lambda *_: None)
     assert res["failed"] == []
-    assert {p: p.stat().st_mtime_ns for p in stamps} == stamps  # finished runs reused
-    assert {p: p.stat().st_mtime_ns for p in evals} == evals  # and their evaluations
+    assert stamped(moved, "runs") == stamps  # finished runs reused
+    assert stamped(moved, "eval") == evals  # and their evaluations
+    out = moved
     sessions = json.loads((out / "reproduce.json").read_text())["sessions"]
     assert len(sessions) == 2 and sessions[0]["wall_s"] > sessions[1]["wall_s"]  # both calls
 

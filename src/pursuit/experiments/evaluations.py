@@ -13,6 +13,10 @@ computed from, and reports only read these files::
     eval/crossplay/crossplay.csv exp1 pursuers and scripted players against exp2 evaders
                                  and scripted players
 
+The suites' CSVs and tables name a run by its folder relative to ``OUT``
+(``runs/p-maddpg_e-maddpg_s0``), never by a machine's path: a reproduction folder can be
+moved, renamed or committed, and a rerun still finds its evaluations current.
+
 Paired episodes: episode k is the first episode of env index k under :data:`EVAL_SEED`, for
 every policy of every step.
 """
@@ -199,15 +203,44 @@ def robust(
             log=log,
             workers=pool_size(workers, len(runs) * per_run),
         )
-        write_robustness(df, folder, name=side)
+        write_robustness(_in_folder(df, out, ["run", "opponent"]), folder, name=side)
+
+
+def relative_name(name: str, out: Path) -> str:
+    """A player's name as a reproduction stores it: a run folder inside ``out`` relative to
+    ``out`` (``runs/p-maddpg_e-maddpg_s0``), so that the folder's CSVs and tables hold no
+    machine's paths and stay valid when the folder moves; anything else (a scripted name, a
+    run elsewhere) unchanged."""
+    if name in SCRIPTED:
+        return name
+    try:
+        return Path(name).resolve().relative_to(out.resolve()).as_posix()
+    except ValueError:
+        return name
+
+
+def _in_folder(df: Any, out: Path, columns: Sequence[str]) -> Any:
+    """``df`` with the players of ``columns`` named by :func:`relative_name`."""
+    df = df.copy()
+    for col in columns:
+        df[col] = [relative_name(str(v), out) for v in df[col]]
+    return df
+
+
+def _held(target: Path, column: str, out: Path) -> set[str]:
+    """The players a stored CSV was computed from, named as :func:`relative_name` names
+    them: its names are relative to ``out`` (an older release wrote full paths, which
+    ``out / path`` keeps)."""
+    import pandas as pd
+
+    held = pd.read_csv(target, usecols=[column])[column].astype(str)
+    return {relative_name(h if h in SCRIPTED else str(out / h), out) for h in held}
 
 
 def _same_runs(target: Path, runs: Sequence[Path]) -> bool:
     """The CSV was computed from exactly these runs (a reproduction may add seeds)."""
-    import pandas as pd
-
-    held = set(pd.read_csv(target, usecols=["run"])["run"].astype(str))
-    return held == {str(r) for r in runs}
+    out = target.parents[2]
+    return _held(target, "run", out) == {relative_name(str(r), out) for r in runs}
 
 
 def crossplay(
@@ -233,13 +266,11 @@ def crossplay(
     players_e = [str(d) for d in evaders] + list(SCRIPTED)
     n = pool_size(workers, len(players_p) * len(players_e) * episodes)
     df = evaluate_crossplay(players_p, players_e, episodes=episodes, seed=EVAL_SEED, workers=n)
-    write_crossplay(df, target.parent)
+    write_crossplay(_in_folder(df, out, ["pursuers", "evaders"]), target.parent)
 
 
 def _crossplay_holds(target: Path, pursuers: Sequence[Path], evaders: Sequence[Path]) -> bool:
-    import pandas as pd
-
-    df = pd.read_csv(target, usecols=["pursuers", "evaders"])
-    want_p = {str(d) for d in pursuers} | set(SCRIPTED)
-    want_e = {str(d) for d in evaders} | set(SCRIPTED)
-    return set(df["pursuers"].astype(str)) == want_p and set(df["evaders"].astype(str)) == want_e
+    out = target.parents[2]
+    want_p = {relative_name(str(d), out) for d in pursuers} | set(SCRIPTED)
+    want_e = {relative_name(str(d), out) for d in evaders} | set(SCRIPTED)
+    return _held(target, "pursuers", out) == want_p and _held(target, "evaders", out) == want_e
