@@ -386,3 +386,70 @@ def test_perturbation_streams_are_common_random_numbers() -> None:
     x, y, z = (g.standard_normal(4) for g in (a, b, c))
     np.testing.assert_array_equal(x, y)
     assert not np.array_equal(x, z)
+
+
+# --------------------------------------------------------------------------- in a reproduction
+def test_a_reproduction_evaluates_only_its_new_and_retrained_runs(
+    trained_runs, tmp_path, monkeypatch
+) -> None:
+    """Adding seeds to a reproduction keeps the rows of the runs its suite already holds:
+    the CSV is byte-for-byte the one a whole new suite writes; a retrained run (its DONE
+    newer than the CSV) is evaluated again."""
+    import os
+
+    from pursuit.experiments import evaluations, robustness
+
+    evaluated: list[str] = []
+
+    def spy(runs, *args, **kwargs):
+        evaluated.extend(Path(r).name for r in runs)
+        return evaluate_robustness(runs, *args, **kwargs)
+
+    monkeypatch.setattr(robustness, "evaluate_robustness", spy)
+
+    def folder(root: Path, runs: dict[str, str]) -> Path:
+        for cell, key in runs.items():
+            shutil.copytree(trained_runs[key], root / "runs" / cell)
+        return root
+
+    runs = {"p-maddpg_e-maddpg_s0": "maddpg_s0", "p-imddpg_e-maddpg_s0": "imddpg_s0"}
+    grown = folder(tmp_path / "grown", runs)
+    said: list[str] = []
+    evaluations.robust(grown, [0], episodes=3, log=said.append)
+    assert said == [
+        "  robust: pursuers of 2 runs under every perturbation family",
+        "  robust: evaders of 1 run under every perturbation family",
+    ]
+    csv = grown / "eval" / "robust" / "pursuers.csv"
+    first = read_robustness(csv)
+    assert set(first["run"]) == {f"runs/{c}" for c in runs}
+
+    folder(grown, {"p-maddpg_e-maddpg_s1": "maddpg_s1"})  # seed 1 is added
+    said.clear()
+    evaluated.clear()
+    evaluations.robust(grown, [0, 1], episodes=3, log=said.append)
+    assert said == [
+        "  robust: pursuers of 1 run under every perturbation family, 2 kept from pursuers.csv",
+        "  robust: evaders of 1 run under every perturbation family, 1 kept from evaders.csv",
+    ]
+    assert evaluated == ["p-maddpg_e-maddpg_s1"] * 2
+    whole = folder(tmp_path / "whole", runs | {"p-maddpg_e-maddpg_s1": "maddpg_s1"})
+    evaluations.robust(whole, [0, 1], episodes=3, log=lambda _: None)
+    for side in ("pursuers", "evaders"):
+        mine, new = (f / "eval" / "robust" / f"{side}.csv" for f in (grown, whole))
+        assert mine.read_bytes() == new.read_bytes(), side
+
+    said.clear()
+    evaluated.clear()
+    stamp = csv.stat().st_mtime_ns
+    evaluations.robust(grown, [0, 1], episodes=3, log=said.append)
+    assert said == evaluated == [] and csv.stat().st_mtime_ns == stamp  # nothing new
+    done = grown / "runs" / "p-imddpg_e-maddpg_s0" / "DONE"
+    later = stamp + 10**9
+    os.utime(done, ns=(later, later))  # retrained after the suite
+    evaluations.robust(grown, [0, 1], episodes=3, log=said.append)
+    assert said == [
+        "  robust: pursuers of 1 run under every perturbation family, 2 kept from pursuers.csv"
+    ]
+    assert evaluated == ["p-imddpg_e-maddpg_s0"]
+    assert csv.read_bytes() == (whole / "eval" / "robust" / "pursuers.csv").read_bytes()

@@ -1,7 +1,8 @@
 """The evaluation steps of a reproduction: pure evaluations of its finished run folders.
 
 Everything lands under ``OUT/eval/``; every step skips what is newer than the runs it was
-computed from, and reports only read these files::
+computed from (the robustness suite run by run: a reproduction given more seeds evaluates
+only the new runs), and reports only read these files::
 
     eval/exp3/<run>.npz, .json   Table 5 start: each exp1 run's trajectory and metrics
     eval/exp4/<run>.csv          exp1 runs on the paired test episodes (Table 6)
@@ -178,32 +179,77 @@ def robust(
     workers: int | None = None,
 ) -> None:
     """The default robustness suite (every family) on each side's runs, against their own
-    trained opponents."""
+    trained opponents. A run already in the side's CSV, with the same evaluations and not
+    retrained since, keeps its rows: only new or retrained runs are evaluated (each
+    evaluation seeds itself, so the rows are those of a whole new suite)."""
+    import pandas as pd
+
     from pursuit.experiments.robustness import (
         FAMILIES,
         RobustnessConfig,
         evaluate_robustness,
         tasks,
+        with_worst_case,
     )
     from pursuit.experiments.robustness_view import write_robustness
 
-    per_run = len(tasks(RobustnessConfig(), FAMILIES)) * episodes
-
+    suite = tasks(RobustnessConfig(), FAMILIES)
     folder = out / "eval" / "robust"
     for side, runs in robust_runs(out, seeds, with_ablation).items():
         target = folder / f"{side}.csv"
         if not runs or (not stale(target, runs) and _same_runs(target, runs)):
             continue
-        log(f"  robust: {side} of {len(runs)} runs under every perturbation family")
-        df = evaluate_robustness(
-            runs,
-            side=side,
-            episodes=episodes,
-            seed=EVAL_SEED,
-            log=log,
-            workers=pool_size(workers, len(runs) * per_run),
-        )
-        write_robustness(_in_folder(df, out, ["run", "opponent"]), folder, name=side)
+        kept = _kept_rows(target, runs, out, suite, episodes)
+        todo = [r for r in runs if relative_name(str(r), out) not in kept]
+        again = f", {len(kept)} kept from {target.name}" if kept else ""
+        n = f"{len(todo)} run{'' if len(todo) == 1 else 's'}"
+        log(f"  robust: {side} of {n} under every perturbation family{again}")
+        got = dict(kept)
+        if todo:
+            fresh = evaluate_robustness(
+                todo,
+                side=side,
+                episodes=episodes,
+                seed=EVAL_SEED,
+                log=log,
+                workers=pool_size(workers, len(todo) * len(suite) * episodes),
+            )
+            fresh = _in_folder(fresh[fresh["family"] != "attack_worst"], out, ["run", "opponent"])
+            got |= {str(k): g for k, g in fresh.groupby("run", sort=False)}
+        rows = pd.concat([got[relative_name(str(r), out)] for r in runs], ignore_index=True)
+        write_robustness(with_worst_case(rows), folder, name=side)
+
+
+def _kept_rows(
+    target: Path,
+    runs: Sequence[Path],
+    out: Path,
+    suite: Sequence[tuple[str, str, float]],
+    episodes: int,
+) -> dict[str, Any]:
+    """The stored rows (worst-case rows left out) of each of ``runs`` that ``target``
+    holds in full — every (family, variant, level) of ``suite`` at ``episodes`` episodes,
+    computed after the run finished — by the run's name in ``out``."""
+    from pursuit.experiments.robustness_view import read_robustness
+
+    if not target.is_file():
+        return {}
+    t = target.stat().st_mtime
+    df = read_robustness(target)
+    df = df[df["family"] != "attack_worst"].copy()
+    for col in ("run", "opponent"):
+        df[col] = [_stored(r, out) for r in df[col]]
+    want = sorted(suite)
+    kept = {}
+    for r in runs:
+        name = relative_name(str(r), out)
+        rows = df[df["run"] == name]
+        if (r / DONE).stat().st_mtime > t or rows.empty:
+            continue
+        have = sorted(zip(rows["family"], rows["variant"], rows["level"]))
+        if have == want and (rows["episodes"] == episodes).all():
+            kept[name] = rows
+    return kept
 
 
 def relative_name(name: str, out: Path) -> str:
@@ -229,12 +275,18 @@ def _in_folder(df: Any, out: Path, columns: Sequence[str]) -> Any:
 
 def _held(target: Path, column: str, out: Path) -> set[str]:
     """The players a stored CSV was computed from, named as :func:`relative_name` names
-    them: its names are relative to ``out`` (an older release wrote full paths, which
-    ``out / path`` keeps)."""
+    them."""
     import pandas as pd
 
     held = pd.read_csv(target, usecols=[column])[column].astype(str)
-    return {relative_name(h if h in SCRIPTED else str(out / h), out) for h in held}
+    return {_stored(h, out) for h in held}
+
+
+def _stored(name: str, out: Path) -> str:
+    """A name read back from a CSV of ``out``, as :func:`relative_name` names it: stored
+    names are relative to ``out`` (an older release wrote full paths, which ``out / path``
+    keeps)."""
+    return relative_name(name if name in SCRIPTED else str(out / name), out)
 
 
 def _same_runs(target: Path, runs: Sequence[Path]) -> bool:
