@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import pytest
@@ -40,3 +41,16 @@ def trained_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
         train(run, root / name, progress=False)
         runs[name] = root / name
     return runs
+
+
+@pytest.fixture
+def as_reproduction(trained_runs: dict[str, Path]):
+    """``make(root, {cell name: trained_runs key})``: those runs copied into ``root/runs``
+    under a reproduction's cell names (``p-maddpg_e-maddpg_s0``); returns ``root``."""
+
+    def make(root: Path, runs: dict[str, str]) -> Path:
+        for cell, key in runs.items():
+            shutil.copytree(trained_runs[key], root / "runs" / cell)
+        return root
+
+    return make

@@ -146,3 +146,55 @@ def test_cli_bad_input_exits_2(tmp_path, capsys, args, message) -> None:
         code = int(exc.code or 0)
     err = capsys.readouterr().err
     assert code == 2 and message in err and "Traceback" not in err
+
+
+# --------------------------------------------------------------------------- in a reproduction
+def test_a_reproduction_evaluates_only_its_new_pairs(as_reproduction, tmp_path, monkeypatch):
+    """A seed added to a reproduction adds its pairs; the pairs the CSV already holds keep
+    their rows, and the CSV is byte-for-byte the one a whole new cross-play writes; a
+    retrained run's pairs are evaluated again."""
+    import os
+
+    from pursuit.experiments import crossplay, evaluations
+
+    asked: list[int] = []
+
+    def spy(*args, only=None, **kwargs):
+        asked.append(len(only))
+        return evaluate_crossplay(*args, only=only, **kwargs)
+
+    monkeypatch.setattr(crossplay, "evaluate_crossplay", spy)
+    first = {
+        "p-maddpg_e-maddpg_s0": "maddpg_s0",
+        "p-imddpg_e-maddpg_s0": "imddpg_s0",
+        "p-maddpg_e-a2maddpg_s0": "evaders_a2maddpg_s0",
+    }
+    grown = as_reproduction(tmp_path / "grown", first)
+    said: list[str] = []
+    evaluations.crossplay(grown, [0], episodes=3, log=said.append)
+    assert said == ["  crossplay: 6 pursuer players × 6 evader players, 36 pairs to evaluate"]
+    csv = grown / "eval" / "crossplay" / "crossplay.csv"
+    assert {"runs/p-imddpg_e-maddpg_s0", "greedy"} <= set(read_crossplay(csv)["pursuers"])
+
+    as_reproduction(grown, {"p-maddpg_e-maddpg_s1": "maddpg_s1"})  # a pursuer and an evader
+    said.clear()
+    evaluations.crossplay(grown, [0, 1], episodes=3, log=said.append)
+    assert said == [
+        "  crossplay: 7 pursuer players × 7 evader players, 13 pairs to evaluate, "
+        "36 pairs kept from crossplay.csv"
+    ]
+    whole = as_reproduction(tmp_path / "whole", first | {"p-maddpg_e-maddpg_s1": "maddpg_s1"})
+    evaluations.crossplay(whole, [0, 1], episodes=3, log=lambda _: None)
+    assert csv.read_bytes() == (whole / "eval" / "crossplay" / "crossplay.csv").read_bytes()
+    assert asked == [36, 13, 49]
+
+    said.clear()
+    asked.clear()
+    stamp = csv.stat().st_mtime_ns
+    evaluations.crossplay(grown, [0, 1], episodes=3, log=said.append)
+    assert said == asked == [] and csv.stat().st_mtime_ns == stamp  # nothing new
+    done = grown / "runs" / "p-imddpg_e-maddpg_s0" / "DONE"
+    os.utime(done, ns=(stamp + 10**9, stamp + 10**9))  # retrained after the cross-play
+    evaluations.crossplay(grown, [0, 1], episodes=3, log=lambda _: None)
+    assert asked == [7]  # its row of pairs (it plays no evader)
+    assert csv.read_bytes() == (whole / "eval" / "crossplay" / "crossplay.csv").read_bytes()

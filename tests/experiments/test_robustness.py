@@ -390,7 +390,7 @@ def test_perturbation_streams_are_common_random_numbers() -> None:
 
 # --------------------------------------------------------------------------- in a reproduction
 def test_a_reproduction_evaluates_only_its_new_and_retrained_runs(
-    trained_runs, tmp_path, monkeypatch
+    as_reproduction, tmp_path, monkeypatch
 ) -> None:
     """Adding seeds to a reproduction keeps the rows of the runs its suite already holds:
     the CSV is byte-for-byte the one a whole new suite writes; a retrained run (its DONE
@@ -407,13 +407,8 @@ def test_a_reproduction_evaluates_only_its_new_and_retrained_runs(
 
     monkeypatch.setattr(robustness, "evaluate_robustness", spy)
 
-    def folder(root: Path, runs: dict[str, str]) -> Path:
-        for cell, key in runs.items():
-            shutil.copytree(trained_runs[key], root / "runs" / cell)
-        return root
-
     runs = {"p-maddpg_e-maddpg_s0": "maddpg_s0", "p-imddpg_e-maddpg_s0": "imddpg_s0"}
-    grown = folder(tmp_path / "grown", runs)
+    grown = as_reproduction(tmp_path / "grown", runs)
     said: list[str] = []
     evaluations.robust(grown, [0], episodes=3, log=said.append)
     assert said == [
@@ -424,7 +419,7 @@ def test_a_reproduction_evaluates_only_its_new_and_retrained_runs(
     first = read_robustness(csv)
     assert set(first["run"]) == {f"runs/{c}" for c in runs}
 
-    folder(grown, {"p-maddpg_e-maddpg_s1": "maddpg_s1"})  # seed 1 is added
+    as_reproduction(grown, {"p-maddpg_e-maddpg_s1": "maddpg_s1"})  # seed 1 is added
     said.clear()
     evaluated.clear()
     evaluations.robust(grown, [0, 1], episodes=3, log=said.append)
@@ -433,7 +428,7 @@ def test_a_reproduction_evaluates_only_its_new_and_retrained_runs(
         "  robust: evaders of 1 run under every perturbation family, 1 kept from evaders.csv",
     ]
     assert evaluated == ["p-maddpg_e-maddpg_s1"] * 2
-    whole = folder(tmp_path / "whole", runs | {"p-maddpg_e-maddpg_s1": "maddpg_s1"})
+    whole = as_reproduction(tmp_path / "whole", runs | {"p-maddpg_e-maddpg_s1": "maddpg_s1"})
     evaluations.robust(whole, [0, 1], episodes=3, log=lambda _: None)
     for side in ("pursuers", "evaders"):
         mine, new = (f / "eval" / "robust" / f"{side}.csv" for f in (grown, whole))

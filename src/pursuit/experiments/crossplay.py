@@ -13,7 +13,7 @@ pure functions of those rows, so ``pursuit report`` rebuilds them without playin
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -64,12 +64,15 @@ def evaluate_crossplay(
     overrides: Mapping[str, Any] | None = None,
     progress: bool = False,
     workers: int = 1,
+    only: Collection[tuple[str, str]] | None = None,
 ) -> pd.DataFrame:
     """One row per (pursuer, evader) pair (:data:`COLUMNS`): rates over ``episodes`` paired
     episodes, ``lo``/``hi`` the success rate's Wilson 95 % interval over episodes.
 
     ``pursuers``/``evaders``: run folders (their pursuer / evader team) or scripted names.
     ``workers``: processes evaluating at once (the rows are the same for any number).
+    ``only``: evaluate just these (pursuer, evader) pairs of names as given (the rows are
+    those of the whole table: every pair seeds itself).
     """
     from tqdm.auto import tqdm
 
@@ -79,16 +82,15 @@ def evaluate_crossplay(
     ps = contenders(pursuers, "pursuer", "--pursuers")
     es = contenders(evaders, "evader", "--evaders")
     cfg = common_scenario(ps + es, scenario, overrides)
-    bar = tqdm(
-        total=len(ps) * len(es) * episodes, unit="ep", disable=not progress, desc="crossplay"
-    )
+    pairs = [(p, e) for p in ps for e in es if only is None or (p.name, e.name) in only]
+    bar = tqdm(total=len(pairs) * episodes, unit="ep", disable=not progress, desc="crossplay")
 
     def finished(job: _Pair) -> None:
         names = f"{Path(job.pursuers.name).name} vs {Path(job.evaders.name).name}"
         bar.set_postfix_str(names, refresh=False)
         bar.update(episodes)
 
-    work = [_Pair(p, e, cfg, episodes, seed) for p in ps for e in es]
+    work = [_Pair(p, e, cfg, episodes, seed) for p, e in pairs]
     recs = ordered_map(_pair, work, workers, done=finished)
     bar.close()
     df = pd.DataFrame(recs, columns=list(COLUMNS))

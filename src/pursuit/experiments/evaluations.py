@@ -1,8 +1,9 @@
 """The evaluation steps of a reproduction: pure evaluations of its finished run folders.
 
 Everything lands under ``OUT/eval/``; every step skips what is newer than the runs it was
-computed from (the robustness suite run by run: a reproduction given more seeds evaluates
-only the new runs), and reports only read these files::
+computed from (the robustness suite run by run and cross-play pair by pair: a
+reproduction given more seeds evaluates only what the new runs add), and reports only read
+these files::
 
     eval/exp3/<run>.npz, .json   Table 5 start: each exp1 run's trajectory and metrics
     eval/exp4/<run>.csv          exp1 runs on the paired test episodes (Table 6)
@@ -303,8 +304,11 @@ def crossplay(
     workers: int | None = None,
 ) -> None:
     """Every exp1 pursuer policy and scripted player against every exp2 evader policy and
-    scripted player."""
-    from pursuit.experiments.crossplay import evaluate_crossplay, write_crossplay
+    scripted player. A pair the CSV already holds, at the same episodes and computed after
+    both players' runs finished, keeps its row: only new pairs are evaluated."""
+    import pandas as pd
+
+    from pursuit.experiments.crossplay import COLUMNS, evaluate_crossplay, write_crossplay
 
     pursuers = [d for _, d in finished(out, cells("exp1"), seeds)]
     evaders = [d for _, d in finished(out, cells("exp2"), seeds)]
@@ -313,12 +317,51 @@ def crossplay(
         return
     if not stale(target, pursuers + evaders) and _crossplay_holds(target, pursuers, evaders):
         return
-    log(f"  crossplay: {len(pursuers) + 4} pursuer players × {len(evaders) + 4} evader players")
     players_p = [str(d) for d in pursuers] + list(SCRIPTED)
     players_e = [str(d) for d in evaders] + list(SCRIPTED)
-    n = pool_size(workers, len(players_p) * len(players_e) * episodes)
-    df = evaluate_crossplay(players_p, players_e, episodes=episodes, seed=EVAL_SEED, workers=n)
-    write_crossplay(_in_folder(df, out, ["pursuers", "evaders"]), target.parent)
+    name = {p: relative_name(p, out) for p in players_p + players_e}
+    kept = _kept_pairs(target, out, pursuers + evaders, episodes)
+    todo = {(p, e) for p in players_p for e in players_e if (name[p], name[e]) not in kept}
+    again = f", {len(kept)} pairs kept from {target.name}" if kept else ""
+    log(
+        f"  crossplay: {len(players_p)} pursuer players × {len(players_e)} evader players, "
+        f"{len(todo)} pairs to evaluate{again}"
+    )
+    got = dict(kept)
+    if todo:
+        n = pool_size(workers, len(todo) * episodes)
+        df = evaluate_crossplay(
+            players_p, players_e, episodes=episodes, seed=EVAL_SEED, workers=n, only=todo
+        )
+        df = _in_folder(df, out, ["pursuers", "evaders"])
+        got |= {(r.pursuers, r.evaders): r for r in df.itertuples(index=False)}
+    rows = [got[name[p], name[e]]._asdict() for p in players_p for e in players_e]
+    table = pd.DataFrame(rows, columns=list(COLUMNS))
+    write_crossplay(
+        table.astype({"pursuers_seed": "Int64", "evaders_seed": "Int64"}), target.parent
+    )
+
+
+def _kept_pairs(target: Path, out: Path, runs: Sequence[Path], episodes: int) -> dict[Any, Any]:
+    """The stored rows of ``target`` by (pursuers, evaders) name in ``out``, of the pairs
+    at ``episodes`` episodes whose players are scripted or ``runs`` that finished before
+    the CSV was written."""
+    from pursuit.experiments.crossplay import read_crossplay
+
+    if not target.is_file():
+        return {}
+    t = target.stat().st_mtime
+    current = set(SCRIPTED) | {
+        relative_name(str(r), out) for r in runs if (r / DONE).stat().st_mtime <= t
+    }
+    df = read_crossplay(target)
+    for col in ("pursuers", "evaders"):
+        df[col] = [_stored(v, out) for v in df[col]]
+    return {
+        (r.pursuers, r.evaders): r
+        for r in df.itertuples(index=False)
+        if r.pursuers in current and r.evaders in current and r.episodes == episodes
+    }
 
 
 def _crossplay_holds(target: Path, pursuers: Sequence[Path], evaders: Sequence[Path]) -> bool:
