@@ -664,7 +664,8 @@ def _experiment_parsers(sub: Any) -> None:
         "Experiments: the paper's exp1 … exp5; robust (test-time perturbations), crossplay,\n"
         "ablation (A2-MADDPG's parts alone, a noise control, sensitivity sweeps) and readings\n"
         "(the paper's literal episode end; beta3 = 0.1); all = every one. Rerunning continues\n"
-        "where it stopped; finished runs are reused.",
+        "where it stopped; finished runs and their evaluations are reused (more seeds: only\n"
+        "the new runs train and are evaluated).",
     )
     p.add_argument(
         "experiments",
