@@ -91,21 +91,27 @@ def test_second_sigint_exits_at_once_and_previous_checkpoint_verifies(
     tmp_path: Path, children, straight: Path
 ) -> None:
     run_dir = tmp_path / "run"
-    # Saves sleep 1 s after each write, so the second SIGINT lands inside the stop's save.
+    # Saves sleep 1 s after each write, so the second SIGINT lands inside a save.
     kid = children.start(
         pursuit_cmd(train_argv(run_dir, episodes=2 * EPISODES, checkpoint_every=50)),
         env={"PURSUIT_TEST_SAVE_DELAY": "1.0"},
     )
     wait_for(lambda: _has_checkpoint(run_dir), 90, "the first checkpoint", kid)
-    time.sleep(1.3)  # past the first save's last pause; the next periodic save is 50 episodes away
-    first = newest(run_dir)
+    time.sleep(1.3)  # past the first save's last pause
     kid.signal(signal.SIGINT)
-    wait_for(lambda: temporaries(run_dir), 30, "the stop's save to begin", kid)
+    # Two signals that arrive while the main thread is inside one C call (torch.save) reach
+    # Python's handler once, so the second is sent only after the first was handled. On a
+    # fast machine the first can land inside the next periodic save (50 episodes take
+    # ~0.3 s); then that save is the one the second SIGINT interrupts.
+    wait_for(lambda: "saving a checkpoint" in kid.stderr(), 30, "the first SIGINT's handler", kid)
+    wait_for(lambda: temporaries(run_dir), 30, "a save to be under way", kid)
+    first = newest(run_dir)
     t0 = time.monotonic()
     kid.signal(signal.SIGINT)
     rc = kid.wait(30)
-    assert time.monotonic() - t0 < 2.0, "the second SIGINT did not exit at once"
+    took = time.monotonic() - t0
     assert rc == 130, kid.stderr()
+    assert took < 2.0, f"the second SIGINT did not exit at once ({took:.2f} s):\n{kid.stderr()}"
     assert "second interrupt" in kid.stderr() and "Traceback" not in kid.stderr()
     assert newest(run_dir) == first  # the half-written save never replaced it
     checkpoint.verify(first)
