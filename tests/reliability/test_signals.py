@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pytest
 from reliability_helpers import (
+    PY,
     final_hashes,
     manifest,
     metric_rows,
@@ -123,3 +124,38 @@ def test_second_sigint_exits_at_once_and_previous_checkpoint_verifies(
     t.run_loop()
     assert final_hashes(run_dir) == final_hashes(straight)
     assert metrics(run_dir) == metrics(straight)
+
+
+# Two SIGINTs 20 ms apart while the main thread is inside one long C call (a sort of 3·10⁷
+# numbers, ~2 s; a torch.save of a big replay buffer is the real case): Python runs the
+# handler once, after the call. The first interrupt's message must never appear: both
+# deliveries were counted, so the handler exits at once (130) instead of starting a save.
+_TWO_IN_ONE_CALL = """
+import os, signal, sys, threading, time
+import numpy as np
+from pursuit.training.train import StopFlag
+
+big = np.random.default_rng(0).random(30_000_000)
+started = threading.Event()
+
+def interrupt_twice():
+    started.wait()
+    time.sleep(0.2)
+    for _ in range(2):
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(0.02)
+
+threading.Thread(target=interrupt_twice, daemon=True).start()
+with StopFlag() as stop:
+    started.set()
+    big.sort()
+    print("went on", stop.signum, flush=True)
+    time.sleep(5)
+"""
+
+
+def test_two_sigints_inside_one_c_call_still_exit_at_once(children) -> None:
+    rc, out, err = children.run([PY, "-c", _TWO_IN_ONE_CALL], timeout=60)
+    assert rc == 130, (out, err)
+    assert "second interrupt" in err and "saving a checkpoint" not in err, err
+    assert "went on" not in out

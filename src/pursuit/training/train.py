@@ -95,22 +95,27 @@ class StopFlag(SignalScope):
     """
 
     signals = (signal.SIGINT, signal.SIGTERM, signal.SIGUSR1)
+    count_arrivals = True  # two Ctrl-C inside one long C call (a save) are still two
     requested: int | None = None  # a stop asked of this process before training began
 
     def __init__(self) -> None:
         self.signum: int | None = StopFlag.requested
-        self._interrupted = StopFlag.requested not in (None, signal.SIGUSR1)
+        # Interrupts (SIGINT/SIGTERM) seen: by handler calls, and by deliveries counted in
+        # the wakeup pipe; Python merges deliveries of one signal that arrive during one C
+        # call into one call, and a pipe byte may be read by another signal's call first.
+        self._calls = int(StopFlag.requested not in (None, signal.SIGUSR1))
+        self._delivered = self._calls
 
     @classmethod
     def request(cls, signum: int) -> None:
         cls.requested = cls.requested or signum
 
     def _handle(self, signum: int, frame: FrameType | None) -> None:
-        if signum != signal.SIGUSR1:
-            if self._interrupted:
-                print("\npursuit: second interrupt, exiting now", file=sys.stderr)
-                os._exit(130)
-            self._interrupted = True
+        self._delivered += sum(s in (signal.SIGINT, signal.SIGTERM) for s in self._arrivals())
+        self._calls += signum != signal.SIGUSR1
+        if max(self._calls, self._delivered) >= 2:
+            print("\npursuit: second interrupt, exiting now", file=sys.stderr)
+            os._exit(130)
         if self.signum is not None:
             return  # already stopping
         self.signum = signum
