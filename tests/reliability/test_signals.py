@@ -159,3 +159,28 @@ def test_two_sigints_inside_one_c_call_still_exit_at_once(children) -> None:
     assert rc == 130, (out, err)
     assert "second interrupt" in err and "saving a checkpoint" not in err, err
     assert "went on" not in out
+
+
+def test_the_stop_flag_leaves_another_wakeup_fd_alone_and_restores_none() -> None:
+    """An event loop's wakeup fd stays set (and counting is off); without one, the flag's
+    pipe is removed on exit."""
+    import os
+
+    from pursuit.training.train import StopFlag
+
+    r, w = os.pipe()
+    os.set_blocking(w, False)
+    try:
+        signal.set_wakeup_fd(w)
+        with StopFlag() as stop:
+            assert stop._pipe is None
+            assert signal.set_wakeup_fd(w) == w  # still the loop's
+        assert signal.set_wakeup_fd(-1) == w
+        with StopFlag() as stop:
+            assert stop._pipe is not None
+            assert signal.set_wakeup_fd(stop._pipe[1]) == stop._pipe[1]
+        assert signal.set_wakeup_fd(-1) == -1
+    finally:
+        signal.set_wakeup_fd(-1)
+        os.close(r)
+        os.close(w)
