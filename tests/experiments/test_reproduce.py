@@ -225,3 +225,42 @@ def test_bad_input_exits_2_naming_it_before_anything_is_written(
     err = capsys.readouterr().err
     assert code == 2 and message in err and "Traceback" not in err, err
     assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    "step, module, evaluator, csvs",
+    [
+        ("robust", "robustness", "evaluate_robustness", ["robust/pursuers", "robust/evaders"]),
+        ("crossplay", "crossplay", "evaluate_crossplay", ["crossplay/crossplay"]),
+    ],
+)
+def test_a_current_csv_with_full_run_paths_is_renamed_in_place(
+    as_reproduction, tmp_path, monkeypatch, step, module, evaluator, csvs
+) -> None:
+    """A suite's CSV that an earlier version wrote, naming its runs by full path, and
+    current otherwise, is rewritten naming them relative to the folder, as this version
+    writes it: nothing evaluated again, its modification time kept."""
+    import importlib
+    import os
+
+    from pursuit.experiments import evaluations
+
+    root = as_reproduction(tmp_path / "r", {"p-maddpg_e-maddpg_s0": "maddpg_s0"})
+    getattr(evaluations, step)(root, [0], episodes=3, log=lambda _: None)
+    paths = [root / "eval" / f"{c}.csv" for c in csvs]
+    relative = [p.read_bytes() for p in paths]
+    stamps = [p.stat().st_mtime_ns for p in paths]
+    for p, stamp in zip(paths, stamps):  # as the earlier version wrote it
+        p.write_text(p.read_text().replace(",runs/", f",{root.resolve()}/runs/"))
+        os.utime(p, ns=(stamp, stamp))
+    assert all(str(root.resolve()) in p.read_text() for p in paths)
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("evaluated again")
+
+    monkeypatch.setattr(importlib.import_module(f"pursuit.experiments.{module}"), evaluator, refuse)
+    said: list[str] = []
+    getattr(evaluations, step)(root, [0], episodes=3, log=said.append)
+    assert said == []
+    assert [p.read_bytes() for p in paths] == relative
+    assert [p.stat().st_mtime_ns for p in paths] == stamps

@@ -26,6 +26,7 @@ every policy of every step.
 from __future__ import annotations
 
 import json
+import os
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -192,13 +193,16 @@ def robust(
         tasks,
         with_worst_case,
     )
-    from pursuit.experiments.robustness_view import write_robustness
+    from pursuit.experiments.robustness_view import read_robustness, write_robustness
 
     suite = tasks(RobustnessConfig(), FAMILIES)
     folder = out / "eval" / "robust"
     for side, runs in robust_runs(out, seeds, with_ablation).items():
         target = folder / f"{side}.csv"
-        if not runs or (not stale(target, runs) and _same_runs(target, runs)):
+        if not runs:
+            continue
+        if not stale(target, runs) and _same_runs(target, runs):
+            _names_in_folder(target, out, ["run", "opponent"], read_robustness, write_robustness)
             continue
         kept = _kept_rows(target, runs, out, suite, episodes)
         todo = [r for r in runs if relative_name(str(r), out) not in kept]
@@ -274,6 +278,28 @@ def _in_folder(df: Any, out: Path, columns: Sequence[str]) -> Any:
     return df
 
 
+def _names_in_folder(
+    target: Path,
+    out: Path,
+    columns: Sequence[str],
+    read: Callable[[Path], Any],
+    write: Callable[..., Any],
+) -> None:
+    """A current CSV that an earlier version wrote with full run paths, rewritten (with its
+    table and figure) naming its players by :func:`relative_name`; its modification time
+    is kept, since what it was computed from has not changed. Untouched when its names
+    already are those."""
+    df = read(target)
+    named = df.copy()
+    for col in columns:
+        named[col] = [_stored(v, out) for v in df[col].astype(str)]
+    if named[list(columns)].equals(df[list(columns)].astype(str)):
+        return
+    stat = target.stat()
+    write(named, target.parent, name=target.stem)
+    os.utime(target, ns=(stat.st_atime_ns, stat.st_mtime_ns))
+
+
 def _held(target: Path, column: str, out: Path) -> set[str]:
     """The players a stored CSV was computed from, named as :func:`relative_name` names
     them."""
@@ -285,9 +311,11 @@ def _held(target: Path, column: str, out: Path) -> set[str]:
 
 def _stored(name: str, out: Path) -> str:
     """A name read back from a CSV of ``out``, as :func:`relative_name` names it: stored
-    names are relative to ``out`` (an older release wrote full paths, which ``out / path``
-    keeps)."""
-    return relative_name(name if name in SCRIPTED else str(out / name), out)
+    names are relative to ``out`` (an earlier version wrote full paths, which ``out / path``
+    keeps; an empty name stays empty)."""
+    if not name or name in SCRIPTED:
+        return name
+    return relative_name(str(out / name), out)
 
 
 def _same_runs(target: Path, runs: Sequence[Path]) -> bool:
@@ -308,7 +336,12 @@ def crossplay(
     both players' runs finished, keeps its row: only new pairs are evaluated."""
     import pandas as pd
 
-    from pursuit.experiments.crossplay import COLUMNS, evaluate_crossplay, write_crossplay
+    from pursuit.experiments.crossplay import (
+        COLUMNS,
+        evaluate_crossplay,
+        read_crossplay,
+        write_crossplay,
+    )
 
     pursuers = [d for _, d in finished(out, cells("exp1"), seeds)]
     evaders = [d for _, d in finished(out, cells("exp2"), seeds)]
@@ -316,6 +349,7 @@ def crossplay(
     if not pursuers or not evaders:
         return
     if not stale(target, pursuers + evaders) and _crossplay_holds(target, pursuers, evaders):
+        _names_in_folder(target, out, ["pursuers", "evaders"], read_crossplay, write_crossplay)
         return
     players_p = [str(d) for d in pursuers] + list(SCRIPTED)
     players_e = [str(d) for d in evaders] + list(SCRIPTED)
