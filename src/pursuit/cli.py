@@ -335,6 +335,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         device=args.device,
         progress=not args.no_progress,
         batch=args.batch_seeds,
+        train=not args.no_train,
     )
     if res["failed"]:
         print(
@@ -691,6 +692,12 @@ def _experiment_parsers(sub: Any) -> None:
         "evaluations (default: the number of cores)",
     )
     p.add_argument("--device", default="cpu", help="torch device for training")
+    p.add_argument(
+        "--no-train",
+        action="store_true",
+        help="train nothing: evaluate and report the runs that have finished (a look at a "
+        "reproduction stopped half-way; the report says what is missing)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(handler=_cmd_reproduce)
 

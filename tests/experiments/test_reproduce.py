@@ -53,6 +53,7 @@ def test_reproduce_all_smoke_end_to_end_and_resume(tmp_path: Path) -> None:
         assert (out / name).is_file(), name
     text = (out / "report.md").read_text()
     assert all(s in text for s in SECTIONS) and text.index("## Claims") < text.index("## Table")
+    assert "Partial" not in text  # every run finished
     runs = sorted((out / "runs").iterdir())
     cells = {c.name(0) for x in ("exp1", "exp2", "ablation", "readings") for c in grid.cells(x)}
     assert {r.name for r in runs if r.is_dir()} == cells  # shared cells trained once
@@ -215,6 +216,7 @@ def test_the_bar_counts_the_episodes_of_runs_still_training(tmp_path: Path) -> N
         (["--batch-seeds", "0"], "--batch-seeds: 0 out of range; allowed [1, 1024]"),
         (["--workers", "0"], "--workers: 0 out of range; allowed [1, 1024]"),
         (["--workers", "-3"], "--workers: -3 out of range; allowed [1, 1024]"),
+        (["--no-train"], "--no-train: none of the 3 training runs of exp1 with --seeds 1"),
     ],
 )
 def test_bad_input_exits_2_naming_it_before_anything_is_written(
@@ -264,3 +266,34 @@ def test_a_current_csv_with_full_run_paths_is_renamed_in_place(
     assert said == []
     assert [p.read_bytes() for p in paths] == relative
     assert [p.stat().st_mtime_ns for p in paths] == stamps
+
+
+def test_no_train_evaluates_and_reports_the_finished_runs_only(
+    as_reproduction, tmp_path: Path, capsys
+) -> None:
+    """``--no-train`` trains nothing, evaluates the runs that have finished, and its report
+    says how many are missing; the call is recorded as one that trained nothing."""
+    out = as_reproduction(
+        tmp_path / "r", {"p-maddpg_e-maddpg_s0": "maddpg_s0", "p-imddpg_e-maddpg_s0": "imddpg_s0"}
+    )
+    half = out / "runs" / "p-a2maddpg_e-maddpg_s0"  # a run stopped half-way
+    half.mkdir()
+    args = ["reproduce", "exp1", "exp4", "--seeds", "2", "--out", str(out), "--no-progress"]
+    assert main([*args, "--no-train"]) == 0
+    said = capsys.readouterr().out
+    assert "--no-train: 2 of 6 training runs" in said and str(out / "report.md") in said
+    assert sorted(p.name for p in (out / "runs").iterdir()) == [
+        "p-a2maddpg_e-maddpg_s0",
+        "p-imddpg_e-maddpg_s0",
+        "p-maddpg_e-maddpg_s0",
+    ]
+    assert list(half.iterdir()) == []  # nothing trained
+    assert sorted(p.name for p in (out / "eval" / "exp4").glob("*.csv")) == [
+        "p-imddpg_e-maddpg_s0.csv",
+        "p-maddpg_e-maddpg_s0.csv",
+    ]
+    report = (out / "report.md").read_text()
+    assert "**Partial: 2 of 6 training runs have finished** (exp1: 2 of 6)" in report
+    assert "## Table 6" in report
+    meta = json.loads((out / "reproduce.json").read_text())
+    assert meta["seeds"] == [0, 1] and meta["sessions"][-1]["no_train"] is True

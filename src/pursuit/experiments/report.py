@@ -227,6 +227,31 @@ def _section(title: str, df: pd.DataFrame, name: str, figs: list[str], spec: Sca
     )
 
 
+def _partial_note(out: Path, meta: dict) -> str:
+    """A warning, when some training runs of the requested experiments have not finished
+    (a reproduction still under way, or a ``--no-train`` look at one), saying how many of
+    each training experiment's runs there are; empty when every run has finished."""
+    from pursuit.experiments.grid import cells
+    from pursuit.experiments.reproduce import TRAINS_FOR
+    from pursuit.training.runs import DONE
+
+    def done(name: str) -> bool:
+        return (out / "runs" / name / DONE).is_file()
+
+    train_exps = sorted({t for x in meta["experiments"] for t in TRAINS_FOR[x]})
+    names = {x: {c.name(s) for c in cells(x) for s in meta["seeds"]} for x in train_exps}
+    every = set().union(*names.values())
+    finished = sum(map(done, every))
+    if finished == len(every):
+        return ""
+    each = "; ".join(f"{x}: {sum(map(done, n))} of {len(n)}" for x, n in names.items())
+    return (
+        f"\n> **Partial: {finished} of {len(every)} training runs have finished** ({each}). "
+        "Every table, claim and figure uses the seeds with data (n); the same `pursuit "
+        "reproduce` call trains the rest and brings the evaluations up to date.\n"
+    )
+
+
 def _header(out: Path, meta: dict) -> str:
     from pursuit import __version__
 
@@ -254,6 +279,7 @@ def _header(out: Path, meta: dict) -> str:
             if meta["scale"] == "smoke"
             else ""
         )
+        + _partial_note(out, meta)
         + f"\nExperiments: {', '.join(meta['experiments'])}. Labels: "
         + ", ".join(f"{v} = `{k}`" for k, v in paper.LABELS.items())
         + ".\n"

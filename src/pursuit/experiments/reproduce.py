@@ -36,7 +36,7 @@ from pursuit.experiments.evaluations import EVAL_SEED
 from pursuit.experiments.grid import SCALES, training_specs
 from pursuit.experiments.parallel import check_workers
 from pursuit.experiments.sweep import Backend, run_sweep
-from pursuit.training.runs import FolderLock
+from pursuit.training.runs import DONE, FolderLock
 
 __all__ = ["EVAL_SEED", "EXPERIMENTS", "TRAINS_FOR", "expand", "reproduce"]
 
@@ -106,11 +106,17 @@ def reproduce(
     log: Any = None,
     progress: Any = True,
     batch: int | None = None,
+    train: bool = True,
 ) -> dict[str, Any]:
     """Run the requested experiments at ``scale`` with ``seeds`` training seeds into ``out``.
 
     ``batch``: the most seeds of one cell trained together (default :func:`auto_batch`; 1
     trains every run on its own — the same results, slower).
+
+    ``train=False`` (``--no-train``): train nothing; evaluate and report the runs that have
+    finished (a look at a reproduction still under way, stopped with Ctrl-C, or at runs
+    trained elsewhere). The report says how many runs it is missing; the same command
+    without ``--no-train`` trains them and brings every evaluation up to date.
 
     ``progress``: one overall bar with an ETA over the training runs, then the evaluations
     (True), none (False), or a tqdm bar to add these steps to (the demo's). ``log``: where
@@ -127,9 +133,24 @@ def reproduce(
         check_workers(workers)
     exps = expand(exps)
     out = Path(out)
+    if not train:
+        _some_finished(exps, scale, seeds, out)
     with FolderLock(out, "reproduction folder"):
         return _reproduce(
-            exps, scale, seeds, out, backend, address, workers, device, log, progress, batch
+            exps, scale, seeds, out, backend, address, workers, device, log, progress, batch, train
+        )
+
+
+def _some_finished(exps: list[str], scale: str, seeds: int, out: Path) -> None:
+    """``--no-train`` needs a finished run to evaluate: refuse before writing anything."""
+    specs = training_specs(
+        sorted({t for x in exps for t in TRAINS_FOR[x]}), scale, list(range(seeds))
+    )
+    if not any((out / "runs" / s.name / DONE).is_file() for s in specs):
+        raise UsageError(
+            f"--no-train: none of the {len(specs)} training runs of {', '.join(exps)} with "
+            f"--seeds {seeds} has finished in {out / 'runs'}; nothing to evaluate (drop "
+            "--no-train to train them)"
         )
 
 
@@ -145,6 +166,7 @@ def _reproduce(
     log: Any,
     progress: Any,
     batch: int | None,
+    train: bool = True,
 ) -> dict[str, Any]:
     from tqdm.auto import tqdm
 
@@ -155,7 +177,7 @@ def _reproduce(
     train_exps = sorted({t for x in exps for t in TRAINS_FOR[x]})
     specs = training_specs(train_exps, scale, seed_list, device)
     size = batch if batch is not None else auto_batch(len(seed_list), specs[0].run)
-    steps = len(specs) + evaluations.steps(exps, seed_list)
+    steps = (len(specs) if train else 0) + evaluations.steps(exps, seed_list)
     if isinstance(progress, bool):
         bar = tqdm(total=steps, desc="reproduce", unit="step", disable=not progress)
     else:
@@ -163,11 +185,47 @@ def _reproduce(
         bar.total = (bar.total or 0) + steps
         bar.refresh()
     say = log or (bar.write if not bar.disable else print)
-    say(
-        f"reproduce {', '.join(exps)} at scale {scale!r}, seeds {seed_list}: {len(specs)} training "
-        f"runs in seed batches of up to {size} ({backend} backend) into {out / 'runs'}"
-    )
     start = time.perf_counter()
+    failed: list[str] = []
+    try:
+        if train:
+            say(
+                f"reproduce {', '.join(exps)} at scale {scale!r}, seeds {seed_list}: "
+                f"{len(specs)} training runs in seed batches of up to {size} ({backend} "
+                f"backend) into {out / 'runs'}"
+            )
+            failed = _train(specs, out, backend, workers, address, size, bar, say)
+            say(f"training finished in {time.perf_counter() - start:.0f} s; evaluating")
+        else:
+            done = sum((out / "runs" / s.name / DONE).is_file() for s in specs)
+            say(
+                f"reproduce {', '.join(exps)} at scale {scale!r}, seeds {seed_list}, "
+                f"--no-train: {done} of {len(specs)} training runs in {out / 'runs'} have "
+                "finished; evaluating those"
+            )
+        t_eval = time.perf_counter()
+        evaluations.evaluate_all(
+            out, exps, seed_list, scale, say, tick=lambda: bar.update(1), workers=workers
+        )
+        _record_time(out, exps, time.perf_counter() - start, time.perf_counter() - t_eval, train)
+    finally:
+        if bar is not progress:
+            bar.close()
+    return {"report": build_report(out), "failed": failed}
+
+
+def _train(
+    specs: Any,
+    out: Path,
+    backend: Backend,
+    workers: int | None,
+    address: str | None,
+    size: int,
+    bar: Any,
+    say: Any,
+) -> list[str]:
+    """Train every run of ``specs`` not yet finished (in seed batches of up to ``size``),
+    the bar following their episodes; the names of the runs that failed."""
     runs = RunsProgress(specs, out / "runs", bar)
 
     def tick(res: dict[str, Any]) -> None:
@@ -177,28 +235,17 @@ def _reproduce(
             + (f" — {res['error']}" if res.get("error") else "")
         )
 
-    try:
-        with runs.polling():
-            result = run_sweep(
-                specs,
-                out / "runs",
-                backend=backend,
-                workers=workers,
-                address=address,
-                progress=tick,
-                batch=size,
-            )
-        say(f"training finished in {time.perf_counter() - start:.0f} s; evaluating")
-        t_eval = time.perf_counter()
-        evaluations.evaluate_all(
-            out, exps, seed_list, scale, say, tick=lambda: bar.update(1), workers=workers
+    with runs.polling():
+        result = run_sweep(
+            specs,
+            out / "runs",
+            backend=backend,
+            workers=workers,
+            address=address,
+            progress=tick,
+            batch=size,
         )
-        _record_time(out, exps, time.perf_counter() - start, time.perf_counter() - t_eval)
-    finally:
-        if bar is not progress:
-            bar.close()
-    report = build_report(out)
-    return {"report": report, "failed": result.failed}
+    return list(result.failed)
 
 
 class RunsProgress:
@@ -267,18 +314,21 @@ class RunsProgress:
                 self.bar.refresh()
 
 
-def _record_time(out: Path, exps: list[str], total: float, evaluation: float) -> None:
+def _record_time(
+    out: Path, exps: list[str], total: float, evaluation: float, trained: bool = True
+) -> None:
     """Append this call's wall-clock (training + evaluation) to ``reproduce.json``."""
     meta_path = out / "reproduce.json"
     meta = json.loads(meta_path.read_text())
-    meta.setdefault("sessions", []).append(
-        {
-            "experiments": exps,
-            "wall_s": round(total, 1),
-            "evaluation_s": round(evaluation, 1),
-            "ended": time.time(),
-        }
-    )
+    call = {
+        "experiments": exps,
+        "wall_s": round(total, 1),
+        "evaluation_s": round(evaluation, 1),
+        "ended": time.time(),
+    }
+    if not trained:
+        call["no_train"] = True
+    meta.setdefault("sessions", []).append(call)
     meta_path.write_text(json.dumps(meta, indent=2))
 
 
