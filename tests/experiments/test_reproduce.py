@@ -53,7 +53,7 @@ def test_reproduce_all_smoke_end_to_end_and_resume(tmp_path: Path) -> None:
         assert (out / name).is_file(), name
     text = (out / "report.md").read_text()
     assert all(s in text for s in SECTIONS) and text.index("## Claims") < text.index("## Table")
-    assert "Partial" not in text  # every run finished
+    assert "Partial" not in text and "finished)" not in text  # every run finished
     runs = sorted((out / "runs").iterdir())
     cells = {c.name(0) for x in ("exp1", "exp2", "ablation", "readings") for c in grid.cells(x)}
     assert {r.name for r in runs if r.is_dir()} == cells  # shared cells trained once
@@ -294,6 +294,7 @@ def test_no_train_evaluates_and_reports_the_finished_runs_only(
     ]
     report = (out / "report.md").read_text()
     assert "**Partial: 2 of 6 training runs have finished** (exp1: 2 of 6)" in report
+    assert "- 3 training runs (2 finished): " in report  # the CPU line counts folders
     assert "## Table 6" in report
     meta = json.loads((out / "reproduce.json").read_text())
     assert meta["seeds"] == [0, 1] and meta["sessions"][-1]["no_train"] is True

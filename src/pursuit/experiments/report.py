@@ -28,15 +28,18 @@ def _meta(out: Path) -> dict:
     return json.loads(path.read_text())
 
 
-def _cpu_time(out: Path) -> tuple[float, float, int]:
+def _cpu_time(out: Path) -> tuple[float, float, str]:
+    """Training seconds (wall, CPU) summed over the run folders, and how many there are
+    (and how many of them have finished, when not all)."""
+    from pursuit.training.runs import DONE
     from pursuit.training.train import run_seconds
 
     wall = cpu = 0.0
-    n = 0
+    n = done = 0
     for run in sorted((out / "runs").glob("*/")):
         w, c = run_seconds(run)
-        wall, cpu, n = wall + w, cpu + c, n + 1
-    return wall, cpu, n
+        wall, cpu, n, done = wall + w, cpu + c, n + 1, done + (run / DONE).is_file()
+    return wall, cpu, f"{n} training runs" + (f" ({done} finished)" if done < n else "")
 
 
 def rebuild(out: str | Path) -> list[Path]:
@@ -268,7 +271,7 @@ def _header(out: Path, meta: dict) -> str:
         "end, so with fewer than 4 seeds it is the mean) over the seeds with data (n), each "
         "with a 95 % stratified-bootstrap interval over seeds (rliable, percentile, "
         f"{stats.REPS:,} resamples); with one seed there is no interval\n"
-        f"- {n} training runs: {cpu:,.0f} CPU seconds ({cpu / 3600:.2f} h), {wall:,.0f} s of "
+        f"- {n}: {cpu:,.0f} CPU seconds ({cpu / 3600:.2f} h), {wall:,.0f} s of "
         "wall-clock summed over runs (parallel runs overlap)\n"
         f"- pursuit {__version__}, torch {torch.__version__}, Python {platform.python_version()}, "
         f"{platform.machine()}\n"
