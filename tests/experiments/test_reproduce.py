@@ -298,3 +298,35 @@ def test_no_train_evaluates_and_reports_the_finished_runs_only(
     assert "## Table 6" in report
     meta = json.loads((out / "reproduce.json").read_text())
     assert meta["seeds"] == [0, 1] and meta["sessions"][-1]["no_train"] is True
+
+
+def test_a_stopped_call_is_recorded_and_hand_written_keys_are_kept(
+    as_reproduction, tmp_path: Path, monkeypatch, capsys
+) -> None:
+    """A call stopped by a signal (training saved, resumable: exit 75) still records its
+    wall-clock, marked ``stopped``; keys of ``reproduce.json`` that ``reproduce`` does not
+    own (a hand-written ``note``) survive every later call."""
+    from pursuit.errors import EXIT_INTERRUPTED, Interrupted
+    from pursuit.experiments import reproduce as rep
+
+    out = as_reproduction(tmp_path / "r", {"p-maddpg_e-maddpg_s0": "maddpg_s0"})
+    args = ["reproduce", "exp4", "--seeds", "1", "--out", str(out), "--no-progress"]
+    assert main([*args, "--no-train"]) == 0
+    meta_path = out / "reproduce.json"
+    meta = json.loads(meta_path.read_text())
+    meta_path.write_text(json.dumps({**meta, "note": "by hand"}))
+
+    def stopped(*_a, **_k):
+        raise Interrupted("stopped by SIGTERM after saving")
+
+    monkeypatch.setattr(rep, "run_sweep", stopped)
+    assert main([*args, "--seeds", "2"]) == EXIT_INTERRUPTED
+    meta = json.loads(meta_path.read_text())
+    assert meta["note"] == "by hand" and meta["seeds"] == [0, 1]
+    last = meta["sessions"][-1]
+    assert last["stopped"] is True and "evaluation_s" not in last and last["wall_s"] >= 0
+    assert len(meta["sessions"]) == 2
+    assert main([*args, "--no-train"]) == 0
+    meta = json.loads(meta_path.read_text())
+    assert meta["note"] == "by hand" and len(meta["sessions"]) == 3
+    assert "stopped" not in meta["sessions"][-1]

@@ -235,14 +235,16 @@ def _partial_note(out: Path, meta: dict) -> str:
     (a reproduction still under way, or a ``--no-train`` look at one), saying how many of
     each training experiment's runs there are; empty when every run has finished."""
     from pursuit.experiments.grid import cells
-    from pursuit.experiments.reproduce import TRAINS_FOR
+    from pursuit.experiments.reproduce import trained_for
     from pursuit.training.runs import DONE
 
     def done(name: str) -> bool:
         return (out / "runs" / name / DONE).is_file()
 
-    train_exps = sorted({t for x in meta["experiments"] for t in TRAINS_FOR[x]})
-    names = {x: {c.name(s) for c in cells(x) for s in meta["seeds"]} for x in train_exps}
+    names = {
+        x: {c.name(s) for c in cells(x) for s in meta["seeds"]}
+        for x in trained_for(meta["experiments"])
+    }
     every = set().union(*names.values())
     finished = sum(map(done, every))
     if finished == len(every):

@@ -5,7 +5,9 @@ Layout of the output folder::
     runs/<run>/            one training run per (pursuers, evaders[, tag], seed); see
                            pursuit.training.runs; seeds of one cell train in seed batches
     eval/…                 every evaluation (pursuit.experiments.evaluations)
-    reproduce.json         what was asked: experiments, scale, seeds, version
+    reproduce.json         what was asked: experiments, scale, seeds, version; "sessions":
+                           each call's wall-clock ("stopped": ended by a signal, resumable;
+                           "no_train": evaluated only); other keys (a "note") are kept
     report.md, claims.*, table*.*, exp3.*, robust/crossplay/ablation/readings tables,
     fig9–fig13, profiles, robustness and cross-play figures   (pursuit.experiments.report)
 
@@ -30,7 +32,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from pursuit.errors import UsageError
+from pursuit.errors import Interrupted, UsageError
 from pursuit.experiments import evaluations
 from pursuit.experiments.evaluations import EVAL_SEED
 from pursuit.experiments.grid import SCALES, training_specs
@@ -38,7 +40,7 @@ from pursuit.experiments.parallel import check_workers
 from pursuit.experiments.sweep import Backend, run_sweep
 from pursuit.training.runs import DONE, FolderLock
 
-__all__ = ["EVAL_SEED", "EXPERIMENTS", "TRAINS_FOR", "expand", "reproduce"]
+__all__ = ["EVAL_SEED", "EXPERIMENTS", "TRAINS_FOR", "expand", "reproduce", "trained_for"]
 
 EXPERIMENTS = (
     "exp1",
@@ -63,6 +65,13 @@ TRAINS_FOR: dict[str, tuple[str, ...]] = {
     "ablation": ("ablation",),
     "readings": ("readings",),
 }
+
+
+def trained_for(exps: list[str]) -> list[str]:
+    """The training experiments (grid cells) that ``exps`` need, sorted, each once."""
+    return sorted({t for x in exps for t in TRAINS_FOR[x]})
+
+
 #: The most seeds of one cell a reproduction trains as one batch (``--batch-seeds``).
 MAX_BATCH = 10
 
@@ -143,9 +152,7 @@ def reproduce(
 
 def _some_finished(exps: list[str], scale: str, seeds: int, out: Path) -> None:
     """``--no-train`` needs a finished run to evaluate: refuse before writing anything."""
-    specs = training_specs(
-        sorted({t for x in exps for t in TRAINS_FOR[x]}), scale, list(range(seeds))
-    )
+    specs = training_specs(trained_for(exps), scale, list(range(seeds)))
     if not any((out / "runs" / s.name / DONE).is_file() for s in specs):
         raise UsageError(
             f"--no-train: none of the {len(specs)} training runs of {', '.join(exps)} with "
@@ -174,8 +181,7 @@ def _reproduce(
     from pursuit.experiments.report import build_report
 
     seed_list = _record_request(out, exps, scale, seeds, __version__)
-    train_exps = sorted({t for x in exps for t in TRAINS_FOR[x]})
-    specs = training_specs(train_exps, scale, seed_list, device)
+    specs = training_specs(trained_for(exps), scale, seed_list, device)
     size = batch if batch is not None else auto_batch(len(seed_list), specs[0].run)
     steps = (len(specs) if train else 0) + evaluations.steps(exps, seed_list)
     if isinstance(progress, bool):
@@ -208,6 +214,9 @@ def _reproduce(
             out, exps, seed_list, scale, say, tick=lambda: bar.update(1), workers=workers
         )
         _record_time(out, exps, time.perf_counter() - start, time.perf_counter() - t_eval, train)
+    except (Interrupted, KeyboardInterrupt):  # saved and resumable: the call still counts
+        _record_time(out, exps, time.perf_counter() - start, None, train)
+        raise
     finally:
         if bar is not progress:
             bar.close()
@@ -315,17 +324,19 @@ class RunsProgress:
 
 
 def _record_time(
-    out: Path, exps: list[str], total: float, evaluation: float, trained: bool = True
+    out: Path, exps: list[str], total: float, evaluation: float | None, trained: bool = True
 ) -> None:
-    """Append this call's wall-clock (training + evaluation) to ``reproduce.json``."""
+    """Append this call's wall-clock (training + evaluation) to ``reproduce.json``;
+    ``evaluation`` None: the call was stopped by a signal (``"stopped": true``) before it
+    finished, after ``total`` seconds."""
     meta_path = out / "reproduce.json"
     meta = json.loads(meta_path.read_text())
-    call = {
-        "experiments": exps,
-        "wall_s": round(total, 1),
-        "evaluation_s": round(evaluation, 1),
-        "ended": time.time(),
-    }
+    call: dict[str, Any] = {"experiments": exps, "wall_s": round(total, 1)}
+    if evaluation is None:
+        call["stopped"] = True
+    else:
+        call["evaluation_s"] = round(evaluation, 1)
+    call["ended"] = time.time()
     if not trained:
         call["no_train"] = True
     meta.setdefault("sessions", []).append(call)
@@ -333,12 +344,14 @@ def _record_time(
 
 
 def _record_request(out: Path, exps: list[str], scale: str, seeds: int, version: str) -> list[int]:
-    """Write ``reproduce.json`` (what was asked, merged with earlier calls); the seeds."""
+    """Write ``reproduce.json`` (what was asked, merged with earlier calls: keys this
+    function does not own, such as a hand-written ``"note"``, are kept); the seeds."""
     meta_path = out / "reproduce.json"
     seed_list = list(range(seeds))
-    meta = {"experiments": exps, "scale": scale, "seeds": seed_list, "version": version}
+    meta: dict[str, Any] = {"experiments": exps, "scale": scale, "seeds": seed_list}
     if meta_path.is_file():  # a later call may add experiments or seeds, never change the scale
         old = json.loads(meta_path.read_text())
+        meta = {**old, **meta}
         if old.get("scale") != scale:
             raise UsageError(
                 f"--out {out}: holds a reproduction at scale {old.get('scale')!r}, "
@@ -346,6 +359,6 @@ def _record_request(out: Path, exps: list[str], scale: str, seeds: int, version:
             )
         meta["experiments"] = list(dict.fromkeys(old["experiments"] + exps))
         meta["seeds"] = sorted(set(old["seeds"]) | set(seed_list))
-        meta["sessions"] = old.get("sessions", [])  # each call's wall-clock, kept
+    meta["version"] = version
     meta_path.write_text(json.dumps(meta, indent=2))
     return seed_list
