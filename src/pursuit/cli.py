@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from pursuit.config.overrides import parse_overrides
-from pursuit.errors import EXIT_INTERNAL, EXIT_USAGE, UsageError, exit_code
+from pursuit.errors import EXIT_INTERNAL, EXIT_USAGE, UsageError, exit_code, user_message
 
 __all__ = ["build_parser", "main", "parse_overrides"]
 
@@ -799,7 +799,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                     file=sys.stderr,
                 )
                 return EXIT_INTERNAL
-        print(f"pursuit: error: {exc}", file=sys.stderr)
+        print(f"pursuit: error: {user_message(exc)}", file=sys.stderr)
         return code
     finally:
         if old_term is not None:

@@ -411,3 +411,85 @@ def test_end_to_end_refusal_and_fallback_in_child_processes(
     assert "pursuit: warning: " in err and "resuming from ckpt-" in err
     assert "Traceback" not in err and "warnings.warn" not in err
     assert final_hashes(dirs["auto"]) == final_hashes(base)
+
+
+def test_disk_full_between_saves_exits_3_and_the_run_resumes(
+    tmp_path: Path, base: Path, capsys, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The disk fills while a metrics row is written between two checkpoints (a row torn
+    half-way): exit 3 naming the file and what to do, no traceback; once space is freed the
+    run resumes from its last checkpoint — the torn row dropped in place, without writing
+    the file again — and ends as if nothing happened."""
+    from pursuit.training import runs
+
+    run_dir = tmp_path / "run"
+    train(run_config(episodes=20), run_dir, progress=False)
+    (run_dir / "DONE").unlink()
+    good = newest(run_dir)
+    real_open = open
+    left = [600]  # bytes of metrics rows the disk still takes: a few rows, then one torn
+
+    class Torn:
+        def __init__(self, fh: Any) -> None:
+            self.fh = fh
+
+        def write(self, data: str) -> int:
+            if len(data) > left[0]:
+                self.fh.write(data[: left[0] // 2])
+                self.fh.flush()
+                left[0] = 0
+                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+            left[0] -= len(data)
+            return self.fh.write(data)
+
+        def __getattr__(self, name: str) -> Any:
+            return getattr(self.fh, name)
+
+    def full_open(path: Any, mode: str = "r", *a: Any, **kw: Any) -> Any:
+        fh = real_open(path, mode, *a, **kw)
+        return Torn(fh) if mode == "a" and Path(path).name == "metrics.csv" else fh
+
+    with monkeypatch.context() as mp:
+        mp.setattr(runs, "open", full_open, raising=False)
+        rc = main(train_argv(run_dir, resume="yes"))
+    err = capsys.readouterr().err
+    assert rc == EXIT_CHECKPOINT, err
+    assert f"no space left on device writing {run_dir / 'metrics.csv'}" in err
+    assert "free space, then run the same command again" in err and "--resume auto" in err
+    assert "Traceback" not in err
+    assert not (run_dir / "metrics.csv").read_bytes().endswith(b"\n")  # a torn row
+    assert newest(run_dir) == good
+
+    def no_rewrite(path: Any, mode: str = "r", *a: Any, **kw: Any) -> Any:
+        assert not ("w" in mode and Path(path).name == "metrics.csv"), "metrics rewritten"
+        return real_open(path, mode, *a, **kw)
+
+    with monkeypatch.context() as mp:  # a resume on a still-full disk keeps what it keeps
+        mp.setattr(runs, "open", no_rewrite, raising=False)
+        assert main(train_argv(run_dir, resume="yes")) == 0
+    assert final_hashes(run_dir) == final_hashes(base)
+    assert metrics(run_dir) == metrics(base)
+
+
+def test_any_write_on_a_full_disk_exits_3_saying_what_to_do(
+    tmp_path: Path, capsys, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Whatever write meets the full disk (an evaluation CSV, a report, a sweep's records),
+    and even when a close fails again while the first error is handled: exit 3, the file
+    named where the OS names it, what to do, no traceback."""
+    from pursuit.training import train as train_module
+
+    target = tmp_path / "results.csv"
+
+    def full(*_a: Any, **_k: Any) -> None:
+        try:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(target))
+        finally:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))  # the close, again
+
+    monkeypatch.setattr(train_module, "train", full)
+    rc = main(train_argv(tmp_path / "run"))
+    err = capsys.readouterr().err
+    assert rc == EXIT_CHECKPOINT, err
+    assert f"no space left on device writing {target}: free space, then run the same" in err
+    assert "Traceback" not in err and "internal error" not in err

@@ -121,3 +121,23 @@ def test_a_holder_on_its_way_out_is_told_from_a_live_one() -> None:
     finally:
         sleeper.kill()
         sleeper.wait()
+
+
+def test_a_sweep_leaves_a_folder_another_process_holds_alone(tmp_path: Path) -> None:
+    """A sweep that meets a run folder another process is writing reports that run as
+    failed, naming the holder, and writes nothing into the folder (no FAILED file that
+    would outlive the holder's finished run); alone again, the folder trains."""
+    from pursuit.experiments.sweep import FAILED, RunSpec, run_sweep
+
+    runs = tmp_path / "runs"
+    spec = RunSpec("b0", run_config(episodes=20))
+    lock = FolderLock(runs / "b0").acquire()  # another writer (its own open file)
+    try:
+        res = run_sweep([spec], runs, workers=1)
+    finally:
+        lock.release()
+    assert res.status == {"b0": "failed"}
+    assert f"being written by another pursuit process (PID {os.getpid()})" in res.errors["b0"]
+    assert sorted(p.name for p in (runs / "b0").iterdir()) == [LOCK]
+    assert not (runs / "b0" / FAILED).exists()
+    assert run_sweep([spec], runs, workers=1).status == {"b0": "done"}

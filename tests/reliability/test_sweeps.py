@@ -184,6 +184,65 @@ def test_a_failing_run_is_reported_and_a_retry_resumes_only_it(
     _assert_equal_to_reference(runs, reference(names), names)
 
 
+def test_a_full_disk_stops_the_sweep_resumably_and_fails_no_run(
+    tmp_path: Path, reference: Any, restored: list[str], monkeypatch
+) -> None:
+    """The disk fills half-way through f1, the longest run and so the first (a metrics row
+    after its episode-20 checkpoint): the sweep starts nothing more and raises DiskFull
+    (exit 3) naming the file; no run is marked failed (no FAILED file: nothing is wrong with
+    them). With space freed, the same sweep resumes f1 from its checkpoint, trains the
+    others, and every run matches the reference."""
+    from pursuit.errors import DiskFull
+    from pursuit.training.runs import MetricsWriter
+
+    runs = tmp_path / "runs"
+    names = {"f0": 20, "f1": 60, "f2": 20}
+    real_write = MetricsWriter.write
+
+    class Full:
+        def writerow(self, row: Any) -> None:
+            raise OSError(28, os.strerror(28))
+
+    def write(self: MetricsWriter, first: int, *a: Any, **kw: Any) -> None:
+        if self.path.parent.name == "f1" and first >= 30:
+            self.writer = Full()  # the disk is full from here on
+        real_write(self, first, *a, **kw)
+
+    monkeypatch.setattr(MetricsWriter, "write", write)
+    with pytest.raises(DiskFull, match="sweep stopped: no space left on device writing") as e:
+        run_sweep(_specs(names), runs, workers=1)
+    assert str(runs / "f1" / "metrics.csv") in str(e.value) and "3 runs saved" in str(e.value)
+    status = json.loads((runs / "sweep.json").read_text())["status"]
+    assert status == {"f0": "interrupted", "f1": "interrupted", "f2": "interrupted"}
+    assert not list(runs.glob(f"*/{FAILED}"))
+    assert _state(runs, "f1") == "half-way" and not (runs / "f0").exists()
+
+    monkeypatch.setattr(MetricsWriter, "write", real_write)
+    res = run_sweep(_specs(names), runs, workers=1)
+    assert res.status == {"f0": "done", "f1": "done", "f2": "done"}
+    assert restored == ["f1"]
+    _assert_equal_to_reference(runs, reference(names), names)
+
+
+@pytest.mark.slow
+def test_a_full_disk_in_a_pool_worker_stops_the_sweep(tmp_path: Path, monkeypatch) -> None:
+    """The same in a local pool: a worker's job meets the full disk (fault injection,
+    ``PURSUIT_TEST_FULL_DISK_RUN``): the parent starts nothing more, raises DiskFull, and
+    writes no FAILED file; the rerun finishes every run."""
+    from pursuit.errors import DiskFull
+
+    runs = tmp_path / "runs"
+    names = {"p0": 20, "p1": 20, "p2": 20}
+    monkeypatch.setenv("PURSUIT_TEST_FULL_DISK_RUN", "p0")
+    with pytest.raises(DiskFull, match="sweep stopped: no space left on device"):
+        run_sweep(_specs(names), runs, workers=2)
+    status = json.loads((runs / "sweep.json").read_text())["status"]
+    assert status["p0"] == "interrupted" and not list(runs.glob(f"*/{FAILED}"))
+    monkeypatch.delenv("PURSUIT_TEST_FULL_DISK_RUN")
+    res = run_sweep(_specs(names), runs, workers=2)
+    assert set(res.status.values()) <= {"done", "skipped"} and res.status["p0"] == "done"
+
+
 # ------------------------------------------------------------------------ Ray
 def _cmdline(pid: int) -> str:
     try:

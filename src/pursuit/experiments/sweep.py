@@ -23,6 +23,7 @@ checkpoint), so a half-done sweep resumes batch by batch.
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import os
 import signal
@@ -39,7 +40,15 @@ from typing import Any, Literal
 
 from pursuit.config import to_dict
 from pursuit.config.run import RunConfig, load_run
-from pursuit.errors import EXIT_INTERRUPTED, Interrupted, UsageError
+from pursuit.errors import (
+    EXIT_INTERRUPTED,
+    DiskFull,
+    FolderBusy,
+    Interrupted,
+    UsageError,
+    disk_full,
+    full_disk_fact,
+)
 from pursuit.experiments.parallel import check_workers
 from pursuit.signals import SignalScope
 from pursuit.training.runs import CONFIG, DONE
@@ -118,6 +127,26 @@ def _interrupted(names: Sequence[str]) -> list[dict[str, Any]]:
     return [{"name": n, "status": INTERRUPTED} for n in names]
 
 
+def _failed(names: Sequence[str], dirs: Sequence[Path], exc: Exception) -> list[dict[str, Any]]:
+    """The outcomes of runs whose job raised ``exc``. A full disk is no fault of the runs:
+    they stay resumable (*interrupted*, ``disk_full``: the sweep stops and says so) and get
+    no ``FAILED`` file; nor does a run whose folder another process holds (it is *failed*,
+    the holder's folder left alone); any other error is written to each run's ``FAILED``."""
+    full = disk_full(exc)
+    if full is not None:
+        _Worker.asked = _Worker.parent is not None  # this worker starts nothing more
+        text = full_disk_fact(full)
+        return [{"name": n, "status": INTERRUPTED, "error": text, "disk_full": True} for n in names]
+    msg = f"{type(exc).__name__}: {exc}"
+    if isinstance(exc, FolderBusy):  # the folder is another process's: write nothing there
+        return [{"name": n, "status": "failed", "error": msg} for n in names]
+    for d in dirs:
+        with contextlib.suppress(OSError):  # never raises: the outcome is what counts
+            d.mkdir(parents=True, exist_ok=True)
+            (d / FAILED).write_text(msg + "\n\n" + traceback.format_exc())
+    return [{"name": n, "status": "failed", "error": msg} for n in names]
+
+
 def run_one(name: str, run_data: dict[str, Any], runs_dir: str) -> dict[str, Any]:
     """Train one run of a sweep to completion (or resume it); never raises.
 
@@ -134,9 +163,7 @@ def run_one(name: str, run_data: dict[str, Any], runs_dir: str) -> dict[str, Any
     try:
         (run_dir / FAILED).unlink(missing_ok=True)
         run = load_run(None, overrides=run_data)
-        hook = os.environ.get("PURSUIT_TEST_FAIL_RUN")  # fault injection for the tests
-        if hook and hook == name:
-            raise RuntimeError(f"injected failure in {name}")
+        _inject_fault([name])
         resume = "auto" if (run_dir / CONFIG).is_file() else False
         train(run, run_dir, resume=resume, progress=False)
         return {"name": name, "status": "done"}
@@ -144,10 +171,21 @@ def run_one(name: str, run_data: dict[str, Any], runs_dir: str) -> dict[str, Any
         _Worker.asked = _Worker.parent is not None
         return _interrupted([name])[0]
     except Exception as exc:  # a failed run is reported; the sweep goes on
-        run_dir.mkdir(parents=True, exist_ok=True)
-        msg = f"{type(exc).__name__}: {exc}"
-        (run_dir / FAILED).write_text(msg + "\n\n" + traceback.format_exc())
-        return {"name": name, "status": "failed", "error": msg}
+        return _failed([name], [run_dir], exc)[0]
+
+
+def _inject_fault(names: Sequence[str]) -> None:
+    """Fault injection for the tests: ``PURSUIT_TEST_FAIL_RUN`` names a run whose job
+    raises; ``PURSUIT_TEST_FULL_DISK_RUN`` one whose job meets a full disk."""
+    for var, exc in (
+        ("PURSUIT_TEST_FAIL_RUN", RuntimeError),
+        ("PURSUIT_TEST_FULL_DISK_RUN", None),
+    ):
+        hook = os.environ.get(var)
+        if hook and hook in names:
+            if exc is None:
+                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+            raise exc(f"injected failure in {hook}")
 
 
 def run_job(
@@ -176,9 +214,7 @@ def _run_batch(
         for d in dirs:
             (d / FAILED).unlink(missing_ok=True)
         runs = [load_run(None, overrides=r) for r in run_datas]
-        hook = os.environ.get("PURSUIT_TEST_FAIL_RUN")  # fault injection for the tests
-        if hook and hook in names:
-            raise RuntimeError(f"injected failure in {hook}")
+        _inject_fault(names)
         members = [(r.train.seed, d) for r, d in zip(runs, dirs)]
         train_batch(runs[0], members, resume="auto", progress=False)
         return [{"name": n, "status": "done"} for n in names]
@@ -186,11 +222,7 @@ def _run_batch(
         _Worker.asked = _Worker.parent is not None
         return _interrupted(names)
     except Exception as exc:  # a failed batch is reported; the sweep goes on
-        msg = f"{type(exc).__name__}: {exc}"
-        for d in dirs:
-            d.mkdir(parents=True, exist_ok=True)
-            (d / FAILED).write_text(msg + "\n\n" + traceback.format_exc())
-        return [{"name": n, "status": "failed", "error": msg} for n in names]
+        return _failed(names, dirs, exc)
 
 
 def _threaded(run: RunConfig, threads: int) -> RunConfig:
@@ -310,6 +342,13 @@ def run_sweep(
     (runs_dir / "sweep.json").write_text(
         json.dumps({"status": result.status, "errors": result.errors}, indent=2, sort_keys=True)
     )
+    full = [o["error"] for o in outcomes if o.get("disk_full")]
+    if full:
+        n = len(result.interrupted)
+        raise DiskFull(
+            f"sweep stopped: {full[0]}; {n} run{'s' if n != 1 else ''} saved at their last "
+            "checkpoint or not started"
+        )
     if result.interrupted:
         n = len(result.interrupted)
         raise Interrupted(
@@ -351,16 +390,17 @@ def _run_local(
         initargs=(os.getpid(),),
     ) as pool:
         futures = {pool.submit(run_job, *job): job for job in jobs}
-        pending = set(futures)
+        pending, full = set(futures), False
         with _PoolStopper(pool) as stopper:
             while pending:
                 done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
-                if stopper.signum is not None:  # jobs not yet started never start
-                    for f in pending:
-                        f.cancel()
                 for f in done:
                     got = _interrupted(futures[f][0]) if f.cancelled() else f.result()
                     _report(outs, got, progress)
+                    full |= any(o.get("disk_full") for o in got)
+                if stopper.signum is not None or full:  # jobs not yet started never start
+                    for f in pending:
+                        f.cancel()
     return outs
 
 

@@ -33,7 +33,7 @@ import numpy as np
 from pursuit.config import to_dict
 from pursuit.config.run import RunConfig, load_run
 from pursuit.env.metrics import EPISODE_COLUMNS
-from pursuit.errors import CheckpointError, UsageError
+from pursuit.errors import FULL_DISK_ERRNOS, CheckpointError, DiskFull, FolderBusy, UsageError
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -139,7 +139,8 @@ class FolderLock:
         self._fh: Any = None
 
     def acquire(self) -> FolderLock:
-        """Create the folder if needed and take the lock, or raise UsageError at once.
+        """Create the folder if needed and take the lock, or raise FolderBusy (a UsageError)
+        at once.
 
         A holder that is already exiting (killed, its kernel-side teardown pending) is
         waited for up to :data:`EXIT_GRACE_S`; a live holder is refused at once.
@@ -156,7 +157,7 @@ class FolderLock:
                 pid = fh.read().strip() or "unknown"
                 if not (pid.isdigit() and _exiting(int(pid))) or time.monotonic() > deadline:
                     fh.close()
-                    raise UsageError(
+                    raise FolderBusy(
                         f"{self.folder}: this {self.what} is being written by another pursuit "
                         f"process (PID {pid}); wait for it to finish or stop it (a stopped "
                         "run resumes with --resume)"
@@ -373,15 +374,23 @@ class MetricsWriter:
         self.writer = csv.writer(self.fh)
 
     def _truncate(self, rows: int) -> None:
-        with open(self.path, newline="") as fh:
-            lines = fh.readlines()
-        if len(lines) - 1 < rows:
+        """Keep the header and the first ``rows`` rows, cutting in place: no block is
+        written, so a resume on a full disk cannot lose the rows it keeps (a row torn by a
+        full disk after the checkpoint goes with the rest)."""
+        with open(self.path, "rb") as fh:
+            data = fh.read()
+        end, have = 0, -1  # the byte after the kept lines; rows seen (the header is not one)
+        while have < rows:
+            nl = data.find(b"\n", end)
+            if nl < 0:
+                break
+            end, have = nl + 1, have + 1
+        if have < rows:
             raise CheckpointError(
-                f"{self.path}: has {len(lines) - 1} rows, the checkpoint expects "
+                f"{self.path}: has {max(have, 0)} rows, the checkpoint expects "
                 f"{rows}; the metrics file was cut"
             )
-        with open(self.path, "w", newline="") as fh:
-            fh.writelines(lines[: rows + 1])
+        os.truncate(self.path, end)
 
     def write(
         self, first_episode: int, rows: Mapping[str, np.ndarray], env_steps: int, updates: int
@@ -397,7 +406,15 @@ class MetricsWriter:
                     else (repr(float(v)) if isinstance(v, float | np.floating) else int(v))
                 )
             vals += [env_steps, updates]
-            self.writer.writerow(vals)
+            try:
+                self.writer.writerow(vals)
+            except OSError as exc:
+                if exc.errno not in FULL_DISK_ERRNOS:
+                    raise
+                raise DiskFull(
+                    f"no space left on device writing {self.path} (the run's last "
+                    "checkpoint is kept)"
+                ) from exc
 
     def flush(self) -> None:
         self.fh.flush()
