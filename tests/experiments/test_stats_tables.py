@@ -167,3 +167,39 @@ def test_report_is_a_pure_function_of_the_folders(
     build_report(tmp_path)
     for n, data in first.items():
         assert (tmp_path / n).read_bytes() == data, n
+
+
+def _readings_csvs(out: Path, cells_seeds: dict[str, list[float]]) -> None:
+    """Evaluation CSVs as a reproduction writes them: per run, one row per episode."""
+    for name, successes in cells_seeds.items():
+        folder = out / "eval" / ("readings" if "_r-" in name else "exp4")
+        folder.mkdir(parents=True, exist_ok=True)
+        for seed, rate in enumerate(successes):
+            eps = 20
+            hits = round(rate * eps)
+            pd.DataFrame(
+                {
+                    "success": [1] * hits + [0] * (eps - hits),
+                    "first_capture_step": [10.0] * eps,
+                    "collided_pursuers": [0] * eps,
+                    "collided_evaders": [0] * eps,
+                }
+            ).to_csv(folder / f"{name}_s{seed}.csv", index=False)
+
+
+def test_a_readings_block_orders_only_the_algorithms_with_results(tmp_path: Path) -> None:
+    """Under a reading where only A2-MADDPG has finished, its block neither ranks the
+    algorithms without data nor prints an empty comparison table; with every algorithm in,
+    the ordering follows the means and the comparisons are there."""
+    from pursuit.experiments.report_robust import CLAIM_HEAD, readings_section
+
+    three = {"imddpg": [0.9, 0.8, 0.85], "maddpg": [0.5, 0.6, 0.55], "a2maddpg": [0.7] * 3}
+    _readings_csvs(tmp_path, {f"p-{a}_e-maddpg": v for a, v in three.items()})
+    _readings_csvs(tmp_path, {"p-a2maddpg_e-maddpg_r-beta3": [0.8, 0.7, 0.9]})
+    text = readings_section(tmp_path, [0, 1, 2])
+    full, beta = text.split("### β3 = 0.1")
+    assert "Ordering of the means: IMDDPG > A2-MADDPG > MADDPG (the paper:" in full
+    assert CLAIM_HEAD in full and "| success rate | MADDPG > IMDDPG |" in full
+    assert "Ordering of the means: not every algorithm has results yet (those with: " in beta
+    assert "(those with: A2-MADDPG) (the paper: A2-MADDPG > MADDPG > IMDDPG)." in beta
+    assert CLAIM_HEAD not in beta and "IMDDPG >" not in beta

@@ -411,15 +411,14 @@ def readings_section(out: Path, seeds: Sequence[int]) -> str:
             [("success rate", x, y) for x, y in PAPER_PAIRS], {a: v[0] for a, v in table.items()}
         )
         claim_rows = _rows(comps)
-        means = {a: float(np.nanmean(v[0])) if v[0] else math.nan for a, v in table.items()}
+        means = {a: float(np.nanmean(v[0])) for a, v in table.items() if v[0]}
         order = " > ".join(LABEL[a] for a in sorted(means, key=lambda a: -means[a]))
+        if len(means) < len(table):  # an algorithm without data has no place in an ordering
+            order = f"not every algorithm has results yet (those with: {order})"
+        claims = f"{calibration_note(comps)}\n{CLAIM_HEAD}\n" + "\n".join(claim_rows)
         blocks.append(
             f"\n### {text}\n\n" + "\n".join(lines) + f"\n\nOrdering of the means: {order} "
-            "(the paper: A2-MADDPG > MADDPG > IMDDPG). "
-            + calibration_note(comps)
-            + f"\n{CLAIM_HEAD}\n"
-            + "\n".join(claim_rows)
-            + "\n"
+            "(the paper: A2-MADDPG > MADDPG > IMDDPG)." + (f" {claims}\n" if claim_rows else "\n")
         )
     return (
         "\n## Readings — does Table 6's ordering survive another reading of the paper?\n\n"
