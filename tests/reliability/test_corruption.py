@@ -493,3 +493,17 @@ def test_any_write_on_a_full_disk_exits_3_saying_what_to_do(
     assert rc == EXIT_CHECKPOINT, err
     assert f"no space left on device writing {target}: free space, then run the same" in err
     assert "Traceback" not in err and "internal error" not in err
+
+
+def test_a_metrics_file_cut_below_the_checkpoint_is_refused(run_dir: Path, capsys) -> None:
+    """Fewer metrics rows than the checkpoint recorded (the file cut by hand, or lost): the
+    resume is refused with exit 3 saying how many rows there are, and nothing is cut."""
+    path = run_dir / "metrics.csv"
+    lines = path.read_bytes().split(b"\n")
+    path.write_bytes(b"\n".join(lines[:11]) + b"\n")  # the header and 10 rows
+    before = path.read_bytes()
+    rc = main(train_argv(run_dir, resume="yes"))
+    err = capsys.readouterr().err
+    assert rc == EXIT_CHECKPOINT, err
+    assert "has 10 rows, the checkpoint expects 40; the metrics file was cut" in err
+    assert path.read_bytes() == before and "Traceback" not in err

@@ -138,9 +138,7 @@ def _failed(names: Sequence[str], dirs: Sequence[Path], exc: Exception) -> list[
         text = full_disk_fact(full)
         return [{"name": n, "status": INTERRUPTED, "error": text, "disk_full": True} for n in names]
     msg = f"{type(exc).__name__}: {exc}"
-    if isinstance(exc, FolderBusy):  # the folder is another process's: write nothing there
-        return [{"name": n, "status": "failed", "error": msg} for n in names]
-    for d in dirs:
+    for d in [] if isinstance(exc, FolderBusy) else dirs:  # a held folder is not ours
         with contextlib.suppress(OSError):  # never raises: the outcome is what counts
             d.mkdir(parents=True, exist_ok=True)
             (d / FAILED).write_text(msg + "\n\n" + traceback.format_exc())
@@ -177,15 +175,10 @@ def run_one(name: str, run_data: dict[str, Any], runs_dir: str) -> dict[str, Any
 def _inject_fault(names: Sequence[str]) -> None:
     """Fault injection for the tests: ``PURSUIT_TEST_FAIL_RUN`` names a run whose job
     raises; ``PURSUIT_TEST_FULL_DISK_RUN`` one whose job meets a full disk."""
-    for var, exc in (
-        ("PURSUIT_TEST_FAIL_RUN", RuntimeError),
-        ("PURSUIT_TEST_FULL_DISK_RUN", None),
-    ):
-        hook = os.environ.get(var)
-        if hook and hook in names:
-            if exc is None:
-                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
-            raise exc(f"injected failure in {hook}")
+    if os.environ.get("PURSUIT_TEST_FAIL_RUN") in names:
+        raise RuntimeError(f"injected failure in {os.environ['PURSUIT_TEST_FAIL_RUN']}")
+    if os.environ.get("PURSUIT_TEST_FULL_DISK_RUN") in names:
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
 
 
 def run_job(

@@ -379,18 +379,14 @@ class MetricsWriter:
         full disk after the checkpoint goes with the rest)."""
         with open(self.path, "rb") as fh:
             data = fh.read()
-        end, have = 0, -1  # the byte after the kept lines; rows seen (the header is not one)
-        while have < rows:
-            nl = data.find(b"\n", end)
-            if nl < 0:
-                break
-            end, have = nl + 1, have + 1
-        if have < rows:
+        kept = data.split(b"\n", rows + 1)  # the header, the rows, then the rest
+        if len(kept) < rows + 2:
+            have = max(data.count(b"\n") - 1, 0)
             raise CheckpointError(
-                f"{self.path}: has {max(have, 0)} rows, the checkpoint expects "
+                f"{self.path}: has {have} rows, the checkpoint expects "
                 f"{rows}; the metrics file was cut"
             )
-        os.truncate(self.path, end)
+        os.truncate(self.path, len(data) - len(kept[-1]))
 
     def write(
         self, first_episode: int, rows: Mapping[str, np.ndarray], env_steps: int, updates: int
