@@ -41,6 +41,30 @@ def test_vectorised_statistics_equal_rliables() -> None:
             assert poi[j] == pytest.approx(rlm.probability_of_improvement(s[:, [j]], y[:, [j]]))
 
 
+def test_an_interval_depends_on_its_own_seeds_only() -> None:
+    """A cell's (or a claim's) interval is the same alone, first or last among others, and
+    whatever the others hold: one report's cells are batched into shared rliable calls."""
+    rng = np.random.default_rng(3)
+    cell = rng.normal(size=10)
+    others = [rng.normal(size=10) for _ in range(7)]
+    alone = stats.estimates([cell])[0]
+    assert stats.estimates([cell, *others])[0] == alone
+    assert stats.estimates([*others, cell])[-1] == alone
+    assert stats.estimates([*others[:2], cell, rng.normal(size=4)])[2] == alone
+    assert alone.mean_lo < alone.mean < alone.mean_hi  # a real interval, not a degenerate one
+    y = rng.normal(size=8)
+    pair = stats.improvements([(cell, y)])[0]
+    crowd = [(o, rng.normal(size=8)) for o in others]
+    assert stats.improvements([*crowd, (cell, y)])[-1] == pair
+    assert stats.improvements([(cell, y), *crowd[:3]])[0] == pair
+    assert pair.lo < pair.p < pair.hi
+    # Past the memory chunk, too: the pair in a later chunk of one call.
+    lo, hi = stats._poi_interval(
+        np.tile(cell[:, None], (1, 5)), np.tile(y[:, None], (1, 5)), None, 0.95, 0, chunk=2
+    )
+    assert np.all(lo == pair.lo) and np.all(hi == pair.hi)
+
+
 def test_probability_of_improvement_by_hand() -> None:
     # x = 1, 2, 3 against y = 2, 2.5: of the 6 pairs, x wins (3,2), (3,2.5), ties (2,2).
     imp = stats.improvements([([1.0, 2.0, 3.0], [2.0, 2.5])])[0]

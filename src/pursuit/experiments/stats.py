@@ -13,7 +13,18 @@ a table cell or a claim is one rliable "task", so resampling is over its seeds o
   when X and Y are equally good (the percentile bootstrap is optimistic with few seeds).
 
 With one cell or claim per rliable task, "stratified" resampling is plain resampling of
-that cell's seeds; the batching of many cells into one call (tasks) is for speed only.
+that cell's seeds. A report holds thousands of cells, and one rliable call per cell would
+cost minutes (arch loops over resamples in Python), so the cells that have the same number
+of seeds share one call — and share its resamples: rliable resamples the seed *positions*
+0 … n−1 (one task), and every cell of the call is read at those positions
+(``_interval``). Each cell's interval is therefore a function of its own seeds alone (with
+the seed count, ``reps``, ``level`` and ``seed``): the same numbers whichever other cells
+share the call, and the same as the cell bootstrapped on its own. (Resampling each cell's
+seeds independently inside one call, rliable's multi-task layout, would not be: NumPy
+draws one stream for the whole (seeds × cells) array, so a cell's resamples would depend
+on its column and on how many cells share the call.) Every cell's marginal bootstrap is
+the plain one; only the joint draws of different cells are shared, and nothing here reads
+those jointly.
 
 rliable 1.2 draws its resampling indices from NumPy's *global* generator (its
 ``random_state`` argument is not used by the resampler), so each call runs under a fixed
@@ -29,7 +40,7 @@ import contextlib
 import itertools
 import math
 from collections import defaultdict
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -62,6 +73,36 @@ def _global_seed(seed: int) -> Iterator[None]:
 
 def _reps(reps: int | None) -> int:
     return REPS if reps is None else reps
+
+
+def _interval(
+    samples: Sequence[np.ndarray],
+    stat: Callable[..., np.ndarray],
+    reps: int | None,
+    level: float,
+    seed: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Bootstrap bounds of ``stat(*samples)`` with resamples shared across columns.
+
+    ``samples``: (n_k, m) arrays, the k-th sample's n_k seeds (rows) of m cells (columns);
+    ``stat`` maps such arrays to a 1-D array. rliable resamples each sample's seed
+    positions 0 … n_k−1 (one array: ``StratifiedBootstrap``; several, independently of
+    each other: ``StratifiedIndependentBootstrap``), and each resample reads every column
+    at the same positions — so a column's bounds do not depend on the other columns.
+    """
+    from rliable import library as rly
+
+    positions = [np.arange(len(s))[:, None] for s in samples]  # (n_k, 1): one task each
+
+    def resampled(*pos: np.ndarray) -> np.ndarray:
+        return stat(*(s[p[:, 0]] for s, p in zip(samples, pos, strict=True)))
+
+    data: np.ndarray | list[np.ndarray] = positions[0] if len(positions) == 1 else positions
+    with _global_seed(seed):
+        _, ci = rly.get_interval_estimates(
+            {"x": data}, resampled, reps=_reps(reps), confidence_interval_size=level
+        )
+    return ci["x"][0], ci["x"][1]
 
 
 def finite(values: Scores) -> np.ndarray:
@@ -102,9 +143,9 @@ def estimates(
 
     NaN / None values (e.g. a seed without any capture has no first-capture step) are
     dropped: ``n`` counts the seeds with data. One seed gives no interval (NaN bounds),
-    none gives NaN throughout. Cells with equal ``n`` share one rliable call (one task each).
+    none gives NaN throughout. Cells with equal ``n`` share one rliable call and its
+    resamples (:func:`_interval`): a cell's numbers do not depend on the other cells.
     """
-    from rliable import library as rly
     from rliable import metrics as rlm
 
     clean = [finite(c) for c in cells]
@@ -121,11 +162,7 @@ def estimates(
         scores = np.stack([clean[i] for i in idx], axis=1)  # (n seeds, m cells)
         lo = hi = np.full(2 * len(idx), nan)
         if n > 1:
-            with _global_seed(seed):
-                _, ci = rly.get_interval_estimates(
-                    {"cells": scores}, _mean_iqm, reps=_reps(reps), confidence_interval_size=level
-                )
-            lo, hi = ci["cells"]
+            lo, hi = _interval([scores], _mean_iqm, reps, level, seed)
         m = len(idx)
         for j, i in enumerate(idx):
             col = scores[:, [j]]
@@ -217,7 +254,7 @@ def improvements(
 
     The interval resamples the seeds of X and of Y independently (unpaired runs); it needs
     at least two seeds on each side (NaN bounds otherwise). Pairs with equal seed counts
-    share one rliable call, one task each.
+    share one rliable call and its resamples: a pair's interval depends on its seeds alone.
     """
     from rliable import metrics as rlm
 
@@ -244,22 +281,14 @@ def _poi_interval(
     xs: np.ndarray, ys: np.ndarray, reps: int | None, level: float, seed: int, chunk: int = 250
 ) -> tuple[np.ndarray, np.ndarray]:
     """Bootstrap bounds of P(X > Y) per column of (n_x, m) ``xs`` and (n_y, m) ``ys``."""
-    from rliable import library as rly
-
     m = xs.shape[1]
     if min(xs.shape[0], ys.shape[0]) < 2:
         return np.full(m, math.nan), np.full(m, math.nan)
     los, his = [], []
     for a in range(0, m, chunk):  # bounds memory: arch keeps reps × columns results
-        with _global_seed(seed):
-            _, ci = rly.get_interval_estimates(
-                {"poi": [xs[:, a : a + chunk], ys[:, a : a + chunk]]},
-                _poi,
-                reps=_reps(reps),
-                confidence_interval_size=level,
-            )
-        los.append(ci["poi"][0])
-        his.append(ci["poi"][1])
+        lo, hi = _interval([xs[:, a : a + chunk], ys[:, a : a + chunk]], _poi, reps, level, seed)
+        los.append(lo)
+        his.append(hi)
     return np.concatenate(los), np.concatenate(his)
 
 
