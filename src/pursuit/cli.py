@@ -584,7 +584,10 @@ def _train_parser(sub: Any) -> None:
         "--num-envs",
         type=int,
         dest="num_envs",
-        help="parallel envs: speed, not the schedule (default: the preset's; paper 50)",
+        help="parallel envs N, at most --episodes; they play side by side and the run stops "
+        "at the first step by which --episodes have finished: a multiple of N trains exactly "
+        "that many with fixed-length episodes (the default), otherwise up to N-1 more (a note "
+        "says how many) (default: the preset's; paper 50)",
     )
     p.add_argument("--device", help="torch device: cpu, cuda or cuda:N (default: cpu)")
     p.add_argument(

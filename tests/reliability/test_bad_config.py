@@ -324,6 +324,11 @@ TOML_CASES = [
         ["train.warmup:", "5000 exceeds buffer_size 2000"],
     ),
     (
+        "num-envs-over-episodes",
+        "[train]\nepisodes = 10\nnum_envs = 20",
+        ["train.num_envs:", "20 exceeds train.episodes 10", "[1, 10]"],
+    ),
+    (
         "warmup-below-batch",
         "[train]\nwarmup = 8\nbatch_size = 32",
         ["train.warmup:", "8 is below batch_size 32"],
@@ -404,6 +409,11 @@ CLI_CASES = [
     ),
     ("flag-episodes", ["--episodes", "-3"], ["train.episodes:", "-3", "[1, 1e+09]"]),
     ("flag-num-envs", ["--num-envs", "0"], ["train.num_envs:", "0", "[1, 65536]"]),
+    (
+        "flag-num-envs-over-episodes",  # the smoke preset's 200 episodes
+        ["--num-envs", "60000"],
+        ["train.num_envs:", "60000 exceeds train.episodes 200", "allowed [1, train.episodes]"],
+    ),
     ("flag-seed", ["--seed", "-1"], ["train.seed:", "-1", "[0, "]),
     ("flag-device", ["--device", "tpu"], ["train.device:", "'tpu'"]),
     (

@@ -62,7 +62,7 @@ def test_env_count_refused_via_the_cli_names_the_key_estimate_and_memory(
 ) -> None:
     monkeypatch.setattr(memory_mod, "available_memory", lambda: 2**30)  # a 1 GiB machine
     argv = [
-        *train_argv(tmp_path / "run", num_envs=65536),
+        *train_argv(tmp_path / "run", num_envs=65536, episodes=65536),
         "--set",
         "scenario.num_pursuers=16",
         "--set",

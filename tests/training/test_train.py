@@ -239,3 +239,46 @@ def test_trainer_records_timing_in_the_run_folder(tmp_path: Path) -> None:
     train(_run(episodes=20), tmp_path / "t", progress=False)
     wall, cpu = run_seconds(tmp_path / "t")
     assert wall > 0 and cpu > 0 and RunPaths(tmp_path / "t").timing.is_file()
+
+
+# ------------------------------------------------------------------------- num_envs
+@pytest.mark.parametrize("evaders", ["flee", "maddpg"])
+def test_a_multiple_of_num_envs_trains_the_same_schedule_for_any_num_envs(
+    tmp_path: Path, capsys, evaders: str
+) -> None:
+    """Fixed-length episodes (T = 50), 40 episodes: 10, 20 or 40 envs train the same number
+    of episodes, env steps and update rounds (warmup 200 and update_every 100: no multiple
+    of 100 falls within the last E env steps before the warm-up ends), and print no note."""
+    counts = set()
+    for e in (10, 20, 40):
+        res = train(_run("maddpg", evaders, num_envs=e), tmp_path / f"e{e}", progress=False)
+        counts.add((res.episodes, res.env_steps, res.updates))
+    assert counts == {(40, 40 * 50, 40 * 50 // 100 - 1)}
+    assert "note" not in capsys.readouterr().err
+
+
+def test_episodes_not_a_multiple_of_num_envs_says_how_many_it_trains(tmp_path: Path, capsys):
+    res = train(_run("maddpg", "flee", num_envs=30), tmp_path / "r", progress=False)
+    err = capsys.readouterr().err
+    assert res.episodes == 60  # two rounds of 30 fixed-length episodes
+    assert err.count("pursuit: note:") == 1, err
+    assert "train.episodes 40 is not a multiple of train.num_envs 30" in err
+    assert "this run trains 60 episodes (20 more)" in err
+    # Episodes that end early (at the first capture): at most E - 1 more, said as such.
+    ov = {"pursuers": "greedy", "evaders": "flee", "train": {**SMALL, "num_envs": 30}}
+    run = load_run("smoke", overrides={**ov, "scenario": {"terminate_on_capture": True}})
+    res = train(run, tmp_path / "v", progress=False)
+    err = capsys.readouterr().err
+    assert 40 <= res.episodes <= 40 + 29
+    assert "it trains up to 29 more (at most 69)" in err and err.count("note:") == 1, err
+    # A resume with nothing left to train says nothing about the schedule.
+    train(run, tmp_path / "v", resume=True, progress=False)
+    assert "note" not in capsys.readouterr().err
+
+
+def test_more_envs_than_episodes_is_refused_by_the_config() -> None:
+    from pursuit.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=r"^train\.num_envs: 41 exceeds train\.episodes 40"):
+        _run(num_envs=41)
+    assert _run(num_envs=40).train.num_envs == 40

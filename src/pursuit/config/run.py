@@ -74,10 +74,20 @@ class LearnerConfig:
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """The schedule: docs/spec.md §4's openai/maddpg cadence by default."""
+    """The schedule: docs/spec.md §4's openai/maddpg cadence by default.
+
+    The ``num_envs`` envs play their episodes side by side and a run stops at the first
+    vectorised step by which ``episodes`` have finished. With fixed-length episodes (the
+    default: no ``terminate_on_*``) they all end together, so a run trains exactly
+    ``episodes`` when it is a multiple of ``num_envs``, and the next multiple otherwise;
+    with episodes that end early it may train up to ``num_envs - 1`` more. ``num_envs``
+    above ``episodes`` is refused.
+    """
 
     episodes: int = spec(50_000, Bound(1, 10**9), "episodes to train")
-    num_envs: int = spec(50, Bound(1, 65_536), "parallel envs (speed, not the schedule)")
+    num_envs: int = spec(
+        50, Bound(1, 65_536), "parallel envs, at most episodes; lockstep (see TrainConfig)"
+    )
     seed: int = spec(0, Bound(0, 2**63 - 1), "run seed; every generator derives from it")
     buffer_size: int = spec(100_000, Bound(1, 10**9), "replay capacity, joint transitions")
     batch_size: int = spec(1024, Bound(1, 10**7), "minibatch size")
@@ -92,6 +102,12 @@ class TrainConfig:
     threads: int = spec(0, Bound(0, 1024), "torch CPU threads (0: all cores)")
 
     def __post_init__(self) -> None:
+        if self.num_envs > self.episodes:
+            raise ConfigError(
+                "num_envs",
+                f"{self.num_envs} exceeds train.episodes {self.episodes} (each env plays at "
+                f"least one episode); allowed [1, train.episodes] = [1, {self.episodes}]",
+            )
         if self.batch_size > self.buffer_size:
             raise ConfigError(
                 "batch_size",

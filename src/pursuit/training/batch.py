@@ -50,6 +50,7 @@ from pursuit.training.train import (
     Trainer,
     TrainResult,
     _diagnose,
+    _say_note,
     _Speed,
     _TensorBoard,
 )
@@ -291,6 +292,7 @@ class BatchTrainer:
 
         t_cfg = self.run.train
         start, cpu0 = time.perf_counter(), time.process_time()
+        _say_note(self.run, min(m.trainer.c.episodes for m in self.members))
         for m in self.members:
             m.speed = _Speed(m.trainer.c, start)
             m.tb = _TensorBoard(m.trainer.paths.tb, m.trainer.c.episodes)

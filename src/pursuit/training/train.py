@@ -2,8 +2,16 @@
 
 The cadence is docs/spec.md §4's (openai/maddpg): one update round — a gradient step for every
 agent of every learned team — each ``update_every`` env steps counted over all envs, once
-the buffer holds ``warmup`` transitions. The number of envs changes the speed of a run,
-not its number of episodes or updates.
+the buffer holds ``warmup`` transitions.
+
+The envs play their episodes side by side, and a run stops at the first vectorised step by
+which ``train.episodes`` have finished. With fixed-length episodes (the default: no
+``terminate_on_*``) every env ends its episodes at the same steps, so when ``episodes`` is
+a multiple of ``num_envs`` the number of envs changes the speed of a run, not its number of
+episodes or env steps (nor its update rounds, but where a multiple of ``update_every``
+falls within the last ``num_envs`` env steps before ``warmup``). Otherwise the run trains
+the next multiple of ``num_envs`` — or, with episodes that end early, up to
+``num_envs - 1`` episodes more — and says so when it starts (:func:`schedule_note`).
 """
 
 from __future__ import annotations
@@ -49,7 +57,7 @@ from pursuit.training.runs import (
     run_seconds,
 )
 
-__all__ = ["Counters", "TrainResult", "Trainer", "run_seconds", "train"]
+__all__ = ["Counters", "TrainResult", "Trainer", "run_seconds", "schedule_note", "train"]
 
 CKPT_DIR = CHECKPOINTS  # kept for callers of 0.3.0
 
@@ -81,6 +89,35 @@ class TrainResult:
     @property
     def already_finished(self) -> bool:
         return self.episodes_before >= self.target > 0
+
+
+def schedule_note(run: RunConfig, episodes_now: int = 0) -> str | None:
+    """What a run trains past ``train.episodes`` (its envs play in lockstep), as the one
+    line training prints when it starts; None when it trains exactly ``train.episodes``
+    (a multiple of ``num_envs``), or nothing at all (``episodes_now`` already reached it)."""
+    t = run.train
+    n, e = t.episodes, t.num_envs
+    if n % e == 0 or episodes_now >= n:
+        return None
+    head = f"train.episodes {n:,} is not a multiple of train.num_envs {e}"
+    if not (run.scenario.terminate_on_capture or run.scenario.terminate_on_collision):
+        actual = -(-n // e) * e
+        return (
+            f"{head}: the {e} envs end their fixed-length episodes together, so this run "
+            f"trains {actual:,} episodes ({actual - n:,} more); give a multiple of {e} to "
+            f"train exactly {n:,}"
+        )
+    return (
+        f"{head}: the run stops at the first step by which {n:,} episodes have finished, "
+        f"so it trains up to {e - 1:,} more (at most {n + e - 1:,}); episodes ending early "
+        "(terminate_on_capture/collision) make the exact count vary"
+    )
+
+
+def _say_note(run: RunConfig, episodes_now: int) -> None:
+    note = schedule_note(run, episodes_now)
+    if note is not None:
+        print(f"pursuit: note: {note}", file=sys.stderr, flush=True)
 
 
 class StopFlag(SignalScope):
@@ -352,6 +389,7 @@ class Trainer:
         t = self.run.train
         start, cpu0 = time.perf_counter(), time.process_time()
         before = self.c.episodes
+        _say_note(self.run, before)
         # Denormal floats (tiny Adam moments, near-dead ReLUs) run ~100x slower on x86 CPUs;
         # flushing them to zero while training speeds a round up ~15 %. It is process-wide
         # CPU state, so it is switched off again when the loop ends.
