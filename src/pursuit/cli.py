@@ -320,6 +320,29 @@ def _cmd_render(args: argparse.Namespace) -> int:
     return 0
 
 
+def _seed_count(text: str) -> int:
+    """reproduce's ``--seeds K``: a count (it trains seeds 0 … K-1), not train's list or
+    range of seeds; a range or list is refused saying so (UsageError, exit 2)."""
+    import re
+
+    from pursuit.experiments.reproduce import MAX_SEEDS
+
+    text = str(text).strip()
+    if re.fullmatch(r"-?\d+", text):
+        return int(text)  # out of range: reproduce() says so, naming [1, MAX_SEEDS]
+    allowed = f"allowed [1, {MAX_SEEDS}]"
+    if re.fullmatch(r"[\d\s,-]*\d[\d\s,-]*", text):
+        what = "a list of seeds" if "," in text else "a range of seeds"
+        raise UsageError(
+            f"--seeds: {text!r} is {what}, but reproduce takes a count of seeds K ({allowed}) "
+            f"and trains seeds 0 … K-1 (--seeds 5: seeds 0-4); it is "
+            f"`pursuit train --seeds {text}` that takes ranges and lists"
+        )
+    raise UsageError(
+        f"--seeds: {text!r} is not a count of seeds; {allowed} (reproduce trains seeds 0 … K-1)"
+    )
+
+
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from pursuit.errors import EXIT_PARTIAL
     from pursuit.experiments.reproduce import reproduce
@@ -327,7 +350,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     res = reproduce(
         args.experiments,
         scale=args.scale,
-        seeds=args.seeds,
+        seeds=_seed_count(args.seeds),
         out=args.out,
         backend=args.backend,
         address=args.address,
@@ -678,7 +701,13 @@ def _experiment_parsers(sub: Any) -> None:
         help="exp1 … exp5, robust, crossplay, ablation, readings, or all",
     )
     p.add_argument("--scale", default="smoke", help="smoke, quick or paper")
-    p.add_argument("--seeds", type=int, default=1, help="training seeds per algorithm")
+    p.add_argument(
+        "--seeds",
+        default="1",
+        metavar="K",
+        help="training seeds per algorithm: a count, seeds 0 … K-1 (train --seeds takes "
+        "ranges and lists)",
+    )
     p.add_argument(
         "--batch-seeds",
         type=int,

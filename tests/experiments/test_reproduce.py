@@ -217,16 +217,67 @@ def test_the_bar_counts_the_episodes_of_runs_still_training(tmp_path: Path) -> N
         (["--workers", "0"], "--workers: 0 out of range; allowed [1, 1024]"),
         (["--workers", "-3"], "--workers: -3 out of range; allowed [1, 1024]"),
         (["--no-train"], "--no-train: none of the 3 training runs of exp1 with --seeds 1"),
+        (["--seeds", "101"], "--seeds: 101 out of range; allowed [1, 100]"),
+        (["--seeds", "many"], "--seeds: 'many' is not a count of seeds; allowed [1, 100]"),
+        (
+            ["--seeds", "0-4"],
+            "--seeds: '0-4' is a range of seeds, but reproduce takes a count of seeds K "
+            "(allowed [1, 100]) and trains seeds 0 … K-1 (--seeds 5: seeds 0-4); it is "
+            "`pursuit train --seeds 0-4` that takes ranges and lists",
+        ),
+        (["--seeds", "0,3,7"], "'0,3,7' is a list of seeds, but reproduce takes a count"),
+        (["--device", "gpu"], "--device: 'gpu' is not a torch device; use cpu, cuda or cuda:N"),
+        (["--device", "cuda"], "--device: 'cuda' but CUDA is not available here; use cpu"),
+        (["--device", "cuda:1"], "--device: 'cuda:1' but CUDA is not available here"),
+        (["--backend", "ray"], "--backend ray: Ray is not installed; pip install 'pursuit[ray]'"),
     ],
 )
 def test_bad_input_exits_2_naming_it_before_anything_is_written(
-    tmp_path: Path, capsys, args: list[str], message: str
+    tmp_path: Path, capsys, monkeypatch, args: list[str], message: str
 ) -> None:
+    import sys
+
+    import torch
+
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)  # whatever this machine has
+    monkeypatch.setitem(sys.modules, "ray", None)  # as if Ray were not installed
     out = tmp_path / "rep"
     code = main(["reproduce", "exp1", "--out", str(out), "--no-progress", *args])
-    err = capsys.readouterr().err
+    captured = capsys.readouterr()
+    err = captured.err
     assert code == 2 and message in err and "Traceback" not in err, err
+    assert err.count("\n") == 1 and not captured.out, captured  # one line, nothing else
     assert not out.exists()
+
+
+def test_a_cuda_device_this_machine_lacks_is_refused_by_train_and_reproduce(
+    tmp_path: Path, capsys, monkeypatch
+) -> None:
+    import torch
+
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: True)  # one GPU, whatever is here
+    monkeypatch.setattr(torch.cuda, "device_count", lambda: 1)
+    out = tmp_path / "rep"
+    assert main(["reproduce", "exp1", "--out", str(out), "--device", "cuda:1"]) == 2
+    err = capsys.readouterr().err
+    assert "--device: 'cuda:1' but this machine has 1 CUDA device; allowed cuda:0 … cuda:0" in err
+    assert not out.exists()
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    run = tmp_path / "run"
+    argv = [
+        "train",
+        "--preset",
+        "smoke",
+        "--run-dir",
+        str(run),
+        "--device",
+        "cuda",
+        "--no-progress",
+    ]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "train.device: 'cuda' but CUDA is not available here; use cpu" in err
+    assert "Traceback" not in err and not run.exists()
 
 
 @pytest.mark.parametrize(

@@ -98,3 +98,23 @@ def test_a_stopped_sweep_reports_its_finished_runs_as_skipped(tmp_path: Path, mo
     status = json.loads((tmp_path / "sweep.json").read_text())["status"]
     assert status == {"maddpg-s0": "interrupted", "maddpg-s1": "skipped", "maddpg-s2": "skipped"}
     assert sorted(o["name"] for o in seen) == [s.name for s in specs]  # every run on the bar
+
+
+def test_a_backend_or_device_this_machine_lacks_is_refused_before_the_runs_folder(
+    tmp_path: Path, monkeypatch
+) -> None:
+    import sys
+
+    import torch
+
+    from pursuit.errors import UsageError
+
+    monkeypatch.setitem(sys.modules, "ray", None)  # as if Ray were not installed
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    runs = tmp_path / "runs"
+    with pytest.raises(UsageError, match=r"^--backend ray: Ray is not installed"):
+        run_sweep([_spec("maddpg", 0)], runs, backend="ray")
+    cuda = RunSpec("gpu", load_run("smoke", overrides={"train": {**SMALL, "device": "cuda"}}))
+    with pytest.raises(UsageError, match=r"^train.device: 'cuda' but CUDA is not available"):
+        run_sweep([_spec("maddpg", 0), cuda], runs)
+    assert not runs.exists()

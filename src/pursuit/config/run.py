@@ -8,6 +8,7 @@ validation as the scenario: unknown keys and out-of-range values raise ``ConfigE
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -119,7 +120,7 @@ class TrainConfig:
         if self.warmup is not None and self.warmup < self.batch_size:
             raise ConfigError("warmup", f"{self.warmup} is below batch_size {self.batch_size}")
         dev = self.device
-        if not (dev == "cpu" or dev == "cuda" or dev.startswith("cuda:") or dev == "mps"):
+        if not re.fullmatch(r"cpu|mps|cuda(:\d+)?", dev):
             raise ConfigError("device", f"{dev!r} is not a torch device; use cpu, cuda or cuda:N")
 
 

@@ -37,7 +37,7 @@ from pursuit.experiments import evaluations
 from pursuit.experiments.evaluations import EVAL_SEED
 from pursuit.experiments.grid import SCALES, training_specs
 from pursuit.experiments.parallel import check_workers
-from pursuit.experiments.sweep import Backend, run_sweep
+from pursuit.experiments.sweep import Backend, check_backend, run_sweep
 from pursuit.training.runs import DONE, FolderLock
 
 __all__ = ["EVAL_SEED", "EXPERIMENTS", "TRAINS_FOR", "expand", "reproduce", "trained_for"]
@@ -72,6 +72,8 @@ def trained_for(exps: list[str]) -> list[str]:
     return sorted({t for x in exps for t in TRAINS_FOR[x]})
 
 
+#: The most training seeds per algorithm a reproduction takes (``--seeds K``: 0 … K-1).
+MAX_SEEDS = 100
 #: The most seeds of one cell a reproduction trains as one batch (``--batch-seeds``).
 MAX_BATCH = 10
 
@@ -132,14 +134,21 @@ def reproduce(
     the one-line messages go (default: printed above the bar). Returns
     {"report": path, "failed": [run names]}.
     """
+    from pursuit.training.train import check_device
+
     if scale not in SCALES:
         raise UsageError(f"--scale: {scale!r} is not one of {', '.join(SCALES)}")
-    if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
-        raise UsageError(f"--seeds: {seeds!r} out of range; allowed [1, 100]")
+    if isinstance(seeds, bool) or not isinstance(seeds, int) or not 1 <= seeds <= MAX_SEEDS:
+        raise UsageError(f"--seeds: {seeds!r} out of range; allowed [1, {MAX_SEEDS}]")
     if batch is not None and (isinstance(batch, bool) or not 1 <= batch <= 1024):
         raise UsageError(f"--batch-seeds: {batch!r} out of range; allowed [1, 1024]")
     if workers is not None:
         check_workers(workers)
+    # Where and on what the runs train, before anything is printed or written: a run
+    # refused later would leave a "Partial" report of failed runs behind.
+    if train:
+        check_backend(backend)
+    check_device(device, "--device", here=train and backend == "local")
     exps = expand(exps)
     out = Path(out)
     if not train:

@@ -282,6 +282,26 @@ def schedule(jobs: Sequence[list[RunSpec]], runs_dir: Path) -> list[list[RunSpec
     return sorted(jobs, key=lambda j: -job_cost(j, runs_dir))
 
 
+def check_backend(backend: str) -> None:
+    """Refuse an unknown backend, or Ray where it is not installed (UsageError, exit 2),
+    before a sweep or reproduction prints or writes anything."""
+    import importlib.util
+
+    if backend not in ("local", "ray"):
+        raise UsageError(f"--backend: {backend!r} is not one of 'local', 'ray'")
+    if backend == "ray" and importlib.util.find_spec("ray") is None:
+        raise UsageError("--backend ray: Ray is not installed; pip install 'pursuit[ray]'")
+
+
+def check_devices(specs: Sequence[RunSpec], backend: str) -> None:
+    """Refuse runs on a device this machine lacks (UsageError, exit 2) before any runs;
+    on Ray the runs train on the cluster's machines, so only the spelling is checked."""
+    from pursuit.training.train import check_device
+
+    for device in dict.fromkeys(s.run.train.device for s in specs):
+        check_device(device, "train.device", here=backend == "local")
+
+
 def run_sweep(
     specs: Sequence[RunSpec],
     runs_dir: str | Path,
@@ -304,10 +324,10 @@ def run_sweep(
     if len(set(names)) != len(names):
         raise UsageError(f"sweep: run names must be unique, got {names}")
     runs_dir = Path(runs_dir)
-    runs_dir.mkdir(parents=True, exist_ok=True)
     workers = check_workers(workers)
-    if backend not in ("local", "ray"):
-        raise UsageError(f"--backend: {backend!r} is not one of 'local', 'ray'")
+    check_backend(backend)
+    check_devices(specs, backend)
+    runs_dir.mkdir(parents=True, exist_ok=True)
     planned = schedule(plan_jobs(specs, runs_dir, batch), runs_dir)
     # Finished runs are reported here, never sent to a worker: a stop can then only ever
     # leave unfinished runs "interrupted", and a rerun of a finished sweep starts nothing.

@@ -17,6 +17,7 @@ the next multiple of ``num_envs`` — or, with episodes that end early, up to
 from __future__ import annotations
 
 import os
+import re
 import signal
 import sys
 import time
@@ -57,7 +58,15 @@ from pursuit.training.runs import (
     run_seconds,
 )
 
-__all__ = ["Counters", "TrainResult", "Trainer", "run_seconds", "schedule_note", "train"]
+__all__ = [
+    "Counters",
+    "TrainResult",
+    "Trainer",
+    "check_device",
+    "run_seconds",
+    "schedule_note",
+    "train",
+]
 
 CKPT_DIR = CHECKPOINTS  # kept for callers of 0.3.0
 
@@ -89,6 +98,27 @@ class TrainResult:
     @property
     def already_finished(self) -> bool:
         return self.episodes_before >= self.target > 0
+
+
+def check_device(device: str, what: str = "train.device", here: bool = True) -> None:
+    """Refuse a device that is no torch device, or (``here``) that this machine lacks: a
+    UsageError naming ``what`` (exit 2), before any work. ``here=False`` checks the spelling
+    only (runs that train elsewhere: a Ray cluster's workers)."""
+    if not isinstance(device, str) or not re.fullmatch(r"cpu|mps|cuda(:\d+)?", device):
+        raise UsageError(f"{what}: {device!r} is not a torch device; use cpu, cuda or cuda:N")
+    if not here:
+        return
+    if device.startswith("cuda"):
+        if not torch.cuda.is_available():
+            raise UsageError(f"{what}: {device!r} but CUDA is not available here; use cpu")
+        n, index = torch.cuda.device_count(), int(device.partition(":")[2] or 0)
+        if index >= n:
+            raise UsageError(
+                f"{what}: {device!r} but this machine has {n} CUDA device"
+                f"{'s' if n != 1 else ''}; allowed cuda:0 … cuda:{n - 1}"
+            )
+    elif device == "mps" and not torch.backends.mps.is_available():
+        raise UsageError(f"{what}: 'mps' but MPS is not available here; use cpu")
 
 
 def schedule_note(run: RunConfig, episodes_now: int = 0) -> str | None:
@@ -198,8 +228,7 @@ class Trainer:
 
     def _setup(self, resume: bool | str, overwrite: bool) -> None:
         run, t = self.run, self.run.train
-        if t.device.startswith("cuda") and not torch.cuda.is_available():
-            raise UsageError(f"train.device: {t.device!r} but CUDA is not available here; use cpu")
+        check_device(t.device)
         torch.set_num_threads(t.threads or os.cpu_count() or 1)
         retain_freed_memory()  # process-wide, for the rounds' working set (training.allocator)
         seeds = run_seeds(t.seed)
