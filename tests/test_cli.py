@@ -235,6 +235,10 @@ def test_resume_uses_the_run_config_and_says_when_finished(tmp_path: Path, capsy
     assert main([*resume, "--episodes", "30"]) == 0
     assert "(episodes 20 → 30)" in capsys.readouterr().out
     assert read_config(run).train.episodes == 30 and read_config(run).evaders == "flee"
+    assert main([*resume, "--episodes", "10"]) == 0  # fewer than it has: said as such
+    out = capsys.readouterr().out
+    assert f"{run} already has 30 episodes, more than --episodes 10: nothing to train" in out
+    assert "--episodes N with N above 30" in out and "trained" not in out
     assert main([*resume, "--set", "learner.gamma=0.9"]) == 3  # refused as before
     assert "learner.gamma: 0.95 → 0.9" in capsys.readouterr().err
     assert main([*resume, "--preset", "smoke"]) == 2

@@ -178,10 +178,18 @@ def _cmd_train(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
     )
     counts = f"{_plural(res.updates, 'update round')}, {_plural(res.env_steps, 'env step')}"
-    if res.already_finished:
+    further = f"To train further: {resume_command(res.run_dir)} --episodes N"
+    if res.already_finished and res.episodes > res.target:
+        asked = "--episodes" if args.episodes is not None else "train.episodes"
+        print(
+            f"{res.run_dir} already has {_plural(res.episodes, 'episode')}, more than "
+            f"{asked} {res.target:,}: nothing to train (now {counts}). {further} with N "
+            f"above {res.episodes:,}"
+        )
+    elif res.already_finished:
         print(
             f"{res.run_dir}: already finished ({_plural(res.episodes, 'episode')}, {counts}); "
-            f"nothing to train. To train further: {resume_command(res.run_dir)} --episodes N"
+            f"nothing to train. {further}"
         )
     else:
         new = res.episodes - res.episodes_before

@@ -271,9 +271,10 @@ def test_episodes_not_a_multiple_of_num_envs_says_how_many_it_trains(tmp_path: P
     err = capsys.readouterr().err
     assert 40 <= res.episodes <= 40 + 29
     assert "it trains up to 29 more (at most 69)" in err and err.count("note:") == 1, err
-    # A resume with nothing left to train says nothing about the schedule.
-    train(run, tmp_path / "v", resume=True, progress=False)
-    assert "note" not in capsys.readouterr().err
+    # A resume with nothing left to train says nothing about the schedule, nor shows a bar.
+    train(run, tmp_path / "v", resume=True, progress=True)
+    err = capsys.readouterr().err
+    assert "note" not in err and "train:" not in err, err
 
 
 def test_more_envs_than_episodes_is_refused_by_the_config() -> None:

@@ -427,7 +427,7 @@ class Trainer:
             total=t.episodes,
             initial=min(self.c.episodes, t.episodes),
             unit="ep",
-            disable=not self.progress,
+            disable=not self.progress or self.c.episodes >= t.episodes,  # nothing to train
             dynamic_ncols=True,
             desc="train",
         )
