@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
@@ -53,6 +54,22 @@ def episode_metrics(out: StepOut, num_pursuers: int) -> dict[str, np.ndarray]:
     }
 
 
+def json_ready(tree: Any) -> Any:
+    """``tree`` (dicts, lists, tuples, scalars; numpy scalars too) as JSON can hold it: every
+    NaN or infinity becomes None (``null``; JSON has no NaN), numpy scalars Python ones. The
+    one conversion of every JSON file pursuit writes; dump the result with
+    ``allow_nan=False``."""
+    if isinstance(tree, Mapping):
+        return {k: json_ready(v) for k, v in tree.items()}
+    if isinstance(tree, list | tuple):
+        return [json_ready(v) for v in tree]
+    if isinstance(tree, np.generic):
+        tree = tree.item()
+    if isinstance(tree, float) and not math.isfinite(tree):
+        return None
+    return tree
+
+
 def episode_record(metrics: Mapping[str, np.ndarray], k: int = 0) -> dict[str, float | int | None]:
     """Row ``k`` of :func:`pursuit.env.metrics.episode_metrics` as JSON-ready Python scalars.
 
@@ -62,9 +79,7 @@ def episode_record(metrics: Mapping[str, np.ndarray], k: int = 0) -> dict[str, f
     for key, col in metrics.items():
         if key == "env":
             continue
-        v = col[k].item()
-        if isinstance(v, float) and math.isnan(v):
-            v = None
+        v = json_ready(col[k].item())
         row[key] = int(v) if key == "first_capture_step" and v is not None else v
     return row
 

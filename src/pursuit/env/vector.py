@@ -80,9 +80,9 @@ class VecEnv:
 
     def __init__(self, config: ScenarioConfig, num_envs: int = 1, seed: int | None = 0) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)):
-            raise ValueError(f"num_envs: expected an integer, got {num_envs!r}")
+            raise ConfigError("num_envs", f"expected an integer, got {num_envs!r}")
         if not 1 <= num_envs <= MAX_ENVS:
-            raise ValueError(f"num_envs: {num_envs} out of range; allowed [1, {MAX_ENVS}]")
+            raise ConfigError("num_envs", f"{num_envs} out of range; allowed [1, {MAX_ENVS}]")
         check_memory(config, int(num_envs))
         self.config = config
         self.params = make_params(config)

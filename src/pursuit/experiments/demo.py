@@ -27,6 +27,7 @@ from typing import Any
 
 from tqdm.auto import tqdm
 
+from pursuit.env.metrics import json_ready
 from pursuit.experiments.stats import fmt_ci
 from pursuit.policies.evaluate import evaluate
 from pursuit.policies.render import record_players, render_trajectory
@@ -37,15 +38,6 @@ EVAL_EPISODES = 200
 EVAL_PURSUERS = ("greedy", "random")
 EVADERS = "flee"
 SCENARIO = "paper"
-
-
-def _finite(x: Any) -> Any:
-    """``x`` with every NaN / inf float replaced by None (JSON has no NaN)."""
-    if isinstance(x, dict):
-        return {k: _finite(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_finite(v) for v in x]
-    return None if isinstance(x, float) and not math.isfinite(x) else x
 
 
 def _fmt(c: dict[str, Any], digits: int = 2) -> str:
@@ -116,7 +108,7 @@ def run_demo(
         rows = []
         for pursuers in EVAL_PURSUERS:
             result = evaluate(pursuers, EVADERS, SCENARIO, episodes=episodes, seed=seed)
-            rows.append(_finite(result.summary))
+            rows.append(json_ready(result.summary))
             bar.update(1)
     summary = {
         "scenario": SCENARIO,
