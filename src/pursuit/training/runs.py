@@ -270,8 +270,25 @@ def has_run(run_dir: Path | str) -> bool:
 def read_config(run_dir: Path | str) -> RunConfig:
     run_dir = Path(run_dir)
     if not has_run(run_dir):
-        raise UsageError(f"{run_dir}: not a pursuit run folder (no {CONFIG})")
+        raise UsageError(f"{run_dir}: not a pursuit run folder (no {CONFIG}){_batch_hint(run_dir)}")
     return load_run(None, run_dir / CONFIG)
+
+
+def _batch_hint(folder: Path) -> str:
+    """For the folder of a ``train --seeds`` batch: which members it holds and how to pass
+    one; else empty."""
+    members = []
+    for d in folder.glob("seed-*") if folder.is_dir() else ():
+        seed = d.name.removeprefix("seed-")
+        if seed.isdigit() and has_run(d):
+            members.append((int(seed), d))
+    if not members:
+        return ""
+    members.sort()
+    names = members[0][1].name
+    if len(members) > 1:
+        names = f"{names} … {members[-1][1].name}"
+    return f"; it holds seed batch members {names}: pass one of them, e.g. {members[0][1]}"
 
 
 # --------------------------------------------------------------------------- opening
