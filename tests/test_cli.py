@@ -92,16 +92,21 @@ def test_rollout_records_without_drawing(tmp_path: Path, capsys) -> None:
 def test_render_draws_players_or_a_recorded_trajectory(tmp_path: Path, capsys) -> None:
     args = ["render", "--set", "max_steps=3", "--no-animation", "--out", str(tmp_path / "a")]
     assert main(args) == 0
-    assert [p.name for p in (tmp_path / "a").iterdir()] == ["trajectory.png"]
+    assert [p.name for p in (tmp_path / "a").iterdir()] == ["trajectory-0.png"]
     rec = tmp_path / "rec"
     assert main(["rollout", "--set", "max_steps=3", "--out", str(rec), "--no-progress"]) == 0
     traj = str(rec / "trajectory-0.npz")
-    assert main(["render", "--trajectory", traj, "--out", str(tmp_path / "b")]) == 0
-    assert sorted(p.name for p in (tmp_path / "b").iterdir()) == [
-        "trajectory-0.gif",
-        "trajectory-0.png",
-    ]
     capsys.readouterr()
+    # Both modes: one stem for the png and the gif, and both paths printed.
+    for out, argv in (
+        (tmp_path / "b", ["render", "--trajectory", traj]),
+        (tmp_path / "c", ["render", "--set", "max_steps=3", "--pursuers", "greedy"]),
+    ):
+        assert main([*argv, "--out", str(out)]) == 0
+        names = ["trajectory-0.gif", "trajectory-0.png"]
+        assert sorted(p.name for p in out.iterdir()) == names
+        printed = capsys.readouterr().out
+        assert all(str(out / n) in printed for n in names), printed
     assert main(["render", "--trajectory", traj, "--seed", "1", "--out", str(tmp_path)]) == 2
     assert "drop --seed" in capsys.readouterr().err
 
@@ -175,6 +180,35 @@ def test_one_message_for_an_unknown_player(argv, tmp_path: Path, capsys) -> None
     assert main([*argv, *out]) == 2
     err = capsys.readouterr().err
     assert UNKNOWN_PLAYER in err and "still" in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("cmd", ["evaluate", "crossplay"])
+def test_a_missing_folder_is_no_such_folder(cmd: str, tmp_path: Path, capsys) -> None:
+    (tmp_path / "runs" / "maddpg-s0").mkdir(parents=True)
+    missing = str(tmp_path / "runs" / "maddpg-s1")
+    flag = "--pursuers-from" if cmd == "evaluate" else "--pursuers"
+    argv = [cmd, flag, missing, "--evaders-from" if cmd == "evaluate" else "--evaders", "flee"]
+    assert main([*argv, *(["--out", str(tmp_path / "o")] if cmd == "crossplay" else [])]) == 2
+    err = capsys.readouterr().err
+    assert f"{flag}: {missing!r}: no such folder" in err and "is unknown" not in err
+    assert f"did you mean {str(tmp_path / 'runs' / 'maddpg-s0')!r}?" in err  # the near sibling
+    assert "Traceback" not in err
+
+
+def test_a_seed_batch_folder_names_its_members(tmp_path: Path, capsys) -> None:
+    batch = tmp_path / "a2x"
+    for seed in (0, 1, 2):
+        (batch / f"seed-{seed}").mkdir(parents=True)
+        (batch / f"seed-{seed}" / "config.toml").write_text("")
+    argv = ["evaluate", "--pursuers-from", str(batch), "--evaders-from", "flee"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "not a pursuit run folder (no config.toml)" in err
+    assert "it holds seed batch members seed-0 … seed-2: pass one of them" in err
+    assert f"e.g. {batch / 'seed-0'}" in err and "Traceback" not in err
+    (tmp_path / "empty").mkdir()
+    assert main(["evaluate", "--pursuers-from", str(tmp_path / "empty"), "--evaders", "flee"]) == 2
+    assert "seed batch" not in capsys.readouterr().err
 
 
 def test_an_algorithm_where_a_run_folder_is_expected(capsys) -> None:

@@ -74,20 +74,51 @@ def _add_scenario(p: argparse.ArgumentParser, default: str | None) -> None:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help=SET_HELP)
 
 
+#: The players of rollout, render and replay when none is given.
+DEFAULT_PLAYERS = ("greedy", "flee")
+
+
 def _add_players(
-    p: argparse.ArgumentParser, aliases: bool, default: tuple[Any, Any], required: bool = False
+    p: argparse.ArgumentParser,
+    default: tuple[Any, Any] = (None, None),
+    required: bool = False,
+    shown: tuple[str, str] | None = None,
 ) -> None:
-    for team, dflt in zip(("pursuers", "evaders"), default):
-        names = [f"--{team}-from", f"--{team}"] if aliases else [f"--{team}-from"]
+    """--pursuers-from/--evaders-from (aliases --pursuers/--evaders); ``shown``: the defaults
+    the help names where the parser's own is None (filled in by the handler)."""
+    for k, (team, dflt) in enumerate(zip(("pursuers", "evaders"), default)):
+        extra = f" (default: {shown[k]})" if shown is not None else ""
         p.add_argument(
-            *names,
+            f"--{team}-from",
+            f"--{team}",
             dest=f"{team}_from",
             default=dflt,
             required=required,
             metavar="PLAYER",
             help=f"the {team}: a run folder (its {team[:-1]} policy) or a scripted policy "
-            "(greedy, flee, still, random)",
+            f"(greedy, flee, still, random){extra}",
         )
+
+
+CHECKPOINT_HELP = (
+    "which checkpoint of a run folder loads: 'newest', refused (exit 3) if it is damaged; "
+    "'auto' loads the newest intact one instead, with a warning naming both"
+)
+
+
+def _add_checkpoint(p: argparse.ArgumentParser) -> None:
+    from pursuit.policies.policy import CHECKPOINT_CHOICES
+
+    p.add_argument(
+        "--checkpoint", choices=CHECKPOINT_CHOICES, default="newest", help=CHECKPOINT_HELP
+    )
+
+
+def _check_episodes(args: argparse.Namespace, most: float = float("inf")) -> None:
+    """--episodes within the Python API's bounds, named as the flag."""
+    from pursuit.policies.evaluate import check_episodes
+
+    check_episodes(args.episodes, most, name="--episodes")
 
 
 # --------------------------------------------------------------------------- handlers
@@ -242,9 +273,11 @@ def _cmd_train_batch(args: argparse.Namespace) -> int:
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     import json
 
+    from pursuit.env.metrics import json_ready
     from pursuit.experiments.players import METRICS
     from pursuit.policies.evaluate import evaluate
 
+    _check_episodes(args)
     res = evaluate(
         args.pursuers_from,
         args.evaders_from,
@@ -253,6 +286,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         seed=args.seed,
         overrides=parse_overrides(args.set),
         progress=not args.no_progress,
+        checkpoint=args.checkpoint,
     )
     s = res.summary
     print(
@@ -264,14 +298,15 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         print(f"  {key:24s} {v['mean']:9.3f}  [{v['lo']:.3f}, {v['hi']:.3f}]  (n={v['n']})")
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(s, indent=2))
+        Path(args.json).write_text(json.dumps(json_ready(s), indent=2, allow_nan=False) + "\n")
         print(f"summary written to {args.json}")
     return 0
 
 
 def _cmd_rollout(args: argparse.Namespace) -> int:
-    from pursuit.policies.render import record_players
+    from pursuit.policies.render import MAX_RECORDED, record_players
 
+    _check_episodes(args, MAX_RECORDED)
     record_players(
         args.pursuers_from,
         args.evaders_from,
@@ -281,6 +316,7 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
         episodes=args.episodes,
         out=Path(args.out),
         progress=not args.no_progress,
+        checkpoint=args.checkpoint,
     )
     return 0
 
@@ -308,14 +344,15 @@ def _cmd_render(args: argparse.Namespace) -> int:
         render_trajectory(args.trajectory, Path(args.out), animate=not args.no_animation)
         return 0
     render_players(
-        args.pursuers_from or "greedy",
-        args.evaders_from or "flee",
+        args.pursuers_from or DEFAULT_PLAYERS[0],
+        args.evaders_from or DEFAULT_PLAYERS[1],
         scenario=args.scenario,
         overrides=parse_overrides(args.set),
         seed=args.seed or 0,
         out=Path(args.out),
         animate=not args.no_animation,
         episode=args.episode or 0,
+        checkpoint=args.checkpoint,
     )
     return 0
 
@@ -356,8 +393,9 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
-    from pursuit.policies.replay import replay_players
+    from pursuit.policies.replay import MAX_EPISODES, replay_players
 
+    _check_episodes(args, MAX_EPISODES)
     replay_players(
         args.pursuers_from,
         args.evaders_from,
@@ -368,6 +406,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         seed=args.seed,
         episodes=args.episodes,
         progress=not args.no_progress,
+        checkpoint=args.checkpoint,
     )
     return 0
 
@@ -377,11 +416,12 @@ def _add_replay_parser(sub: Any) -> None:
         sub,
         "replay",
         "episodes as one self-contained HTML page (slider, play, rays, events)",
-        "Record episodes of two players (run folders or scripted policies) from evaluate's "
-        "paired starts, or read trajectory.npz files, and write them as one HTML page that "
-        "needs no server and no network.",
+        "Record episodes of two players (run folders or scripted policies; greedy pursuers vs "
+        "a fleeing evader by default) from evaluate's paired starts, or read trajectory.npz "
+        "files, and write them as one HTML page that needs no server and no network.",
     )
-    _add_players(p, aliases=False, default=(None, None))
+    _add_players(p, shown=DEFAULT_PLAYERS)
+    _add_checkpoint(p)
     p.add_argument(
         "--trajectory", nargs="+", metavar="NPZ", help="recorded trajectory.npz files instead"
     )
@@ -412,6 +452,7 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         log=lambda msg: print(f"pursuit: note: {msg}", file=sys.stderr),
         workers=args.workers,
+        checkpoint=args.checkpoint,
     )
     paths = write_robustness(df, Path(args.out))
     print(f"robustness: {len(df)} rows ({df['run'].nunique()} runs) written to:")
@@ -432,6 +473,7 @@ def _cmd_crossplay(args: argparse.Namespace) -> int:
         overrides=parse_overrides(args.set),
         progress=not args.no_progress,
         workers=args.workers,
+        checkpoint=args.checkpoint,
     )
     paths = write_crossplay(df, Path(args.out))
     print(f"crossplay: {len(df)} pairs written to:")
@@ -479,6 +521,7 @@ def _add_robustness_parsers(sub: Any) -> None:
     p.add_argument("--scenario", help="scenario preset or TOML (default: the runs' own)")
     p.add_argument("--out", required=True, help="output folder")
     _workers_arg(p)
+    _add_checkpoint(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(handler=_cmd_robustness)
 
@@ -509,6 +552,7 @@ def _add_robustness_parsers(sub: Any) -> None:
     )
     p.add_argument("--out", required=True, help="output folder")
     _workers_arg(p)
+    _add_checkpoint(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(handler=_cmd_crossplay)
 
@@ -610,10 +654,14 @@ def _play_parsers(sub: Any) -> None:
         "evaluate",
         "evaluate a pursuer player against an evader player on paired random episodes",
         "Prints success rate, first-capture step, capture events, returns and collision\n"
-        "rates with 95 % intervals (Wilson for rates); episode k starts the same for every\n"
-        "pair evaluated with the same seed.",
+        "rates with 95 % intervals: Wilson's for rates; for the others mean ± 1.96 SE,\n"
+        "clipped to what the quantity can be (a count or step is never below 0, nor above\n"
+        "what an episode allows). Episode k starts the same for every pair evaluated with\n"
+        "the same seed. A run folder's damaged newest checkpoint is refused (exit 3) unless\n"
+        "--checkpoint auto.",
     )
-    _add_players(p, aliases=False, default=(None, None), required=True)
+    _add_players(p, required=True)
+    _add_checkpoint(p)
     _add_scenario(p, None)
     p.add_argument("--episodes", type=int, default=1000, help="evaluation episodes")
     p.add_argument("--seed", type=int, default=0, help="evaluation seed: which starts are played")
@@ -628,7 +676,8 @@ def _play_parsers(sub: Any) -> None:
         "Episode K starts where evaluate's episode K does with the same seed. Draw one\n"
         "afterwards with: pursuit render --trajectory OUT/trajectory-K.npz",
     )
-    _add_players(p, aliases=True, default=("greedy", "flee"))
+    _add_players(p, default=DEFAULT_PLAYERS)
+    _add_checkpoint(p)
     _add_scenario(p, None)
     p.add_argument("--episodes", type=int, default=1, help="episodes to record")
     p.add_argument("--seed", type=int, default=0, help="seed of the starts (as evaluate's)")
@@ -641,9 +690,11 @@ def _play_parsers(sub: Any) -> None:
         "render",
         "draw one episode as a PNG (+ GIF): played now by two players, or a recorded one",
         "Players default to greedy pursuers vs a fleeing evader. --trajectory draws a file\n"
-        "written by pursuit rollout instead of playing.",
+        "written by pursuit rollout instead of playing. Episode K is drawn as\n"
+        "OUT/trajectory-K.png and .gif, as --trajectory OUT/trajectory-K.npz would be.",
     )
-    _add_players(p, aliases=False, default=(None, None))
+    _add_players(p, shown=DEFAULT_PLAYERS)
+    _add_checkpoint(p)
     _add_scenario(p, None)
     p.add_argument(
         "--trajectory",

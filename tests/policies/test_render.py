@@ -184,7 +184,14 @@ def test_recorded_episode_k_is_evaluates_episode_k(tmp_path: Path) -> None:
 def test_render_players_and_a_recorded_trajectory(tmp_path: Path) -> None:
     drawn = render_players("greedy", "still", "exp3", {"max_steps": 4}, 1, tmp_path / "a")
     assert set(drawn) == {"figure", "animation"}
-    assert sorted(p.name for p in (tmp_path / "a").iterdir()) == ["episode.gif", "trajectory.png"]
+    # Played episode K and a recorded trajectory-K.npz: the same names, png and gif.
+    assert sorted(p.name for p in (tmp_path / "a").iterdir()) == [
+        "trajectory-0.gif",
+        "trajectory-0.png",
+    ]
+    assert [drawn["figure"].stem, drawn["animation"].stem] == ["trajectory-0", "trajectory-0"]
+    third = render_players("greedy", "still", "exp3", {"max_steps": 4}, 1, tmp_path / "k", True, 2)
+    assert [p.name for p in third.values()] == ["trajectory-2.png", "trajectory-2.gif"]
     rec = record_players("greedy", "still", "exp3", {"max_steps": 4}, 1, 1, tmp_path / "r", False)
     again = render_trajectory(rec["trajectories"][0], tmp_path / "b", animate=False)
     assert set(again) == {"figure"} and again["figure"].name == "trajectory-0.png"

@@ -186,7 +186,6 @@ def test_cli_records_and_reads_trajectories(
 @pytest.mark.parametrize(
     "args, needle",
     [
-        (["--pursuers-from", "greedy"], "both needed"),
         (["--trajectory", "missing.npz"], "no such file"),
         (["--trajectory", "a.npz", "--pursuers-from", "greedy"], "or --pursuers-from"),
         (["--pursuers-from", "greedy", "--evaders-from", "fle"], "did you mean 'flee'"),
@@ -204,6 +203,26 @@ def test_cli_bad_input_exit_2(
     err = capsys.readouterr().err
     assert needle in err and "Traceback" not in err
     assert not (tmp_path / "x.html").exists()
+
+
+def test_cli_players_default_to_greedy_vs_flee_as_rollout_and_render(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "d.html"
+    assert main(["replay", "--set", "max_steps=5", "--no-progress", "--out", str(out)]) == 0
+    info = read_replay(out)["episodes"][0]["info"]
+    assert (info["pursuers"], info["evaders"]) == ("greedy", "flee")
+    # One spelling per flag across rollout, render and replay: --pursuers/--evaders too.
+    alias = tmp_path / "a.html"
+    argv = ["replay", "--pursuers", "still", "--evaders", "still", "--set", "max_steps=5"]
+    assert main([*argv, "--no-progress", "--out", str(alias)]) == 0
+    info = read_replay(alias)["episodes"][0]["info"]
+    assert (info["pursuers"], info["evaders"]) == ("still", "still")
+    capsys.readouterr()
+    with pytest.raises(SystemExit):
+        main(["replay", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "(default: greedy)" in text and "(default: flee)" in text
 
 
 def test_cli_replays_a_trained_run(tmp_path: Path) -> None:

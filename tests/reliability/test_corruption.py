@@ -29,6 +29,7 @@ from reliability_helpers import (
     train_argv,
 )
 
+import pursuit
 from pursuit.cli import main
 from pursuit.errors import EXIT_CHECKPOINT, CheckpointError
 from pursuit.training import checkpoint
@@ -507,3 +508,110 @@ def test_a_metrics_file_cut_below_the_checkpoint_is_refused(run_dir: Path, capsy
     assert rc == EXIT_CHECKPOINT, err
     assert "has 10 rows, the checkpoint expects 40; the metrics file was cut" in err
     assert path.read_bytes() == before and "Traceback" not in err
+
+
+# ------------------------------------------------------------------------ using a policy
+#: Every command that loads run folders as players, at its smallest.
+PLAY_ARGV = {
+    "evaluate": ["evaluate", "--pursuers-from", "RUN", "--evaders-from", "flee", "--episodes", "2"],
+    "rollout": ["rollout", "--pursuers-from", "RUN", "--evaders-from", "RUN", "--out", "OUT"],
+    "render": ["render", "--pursuers-from", "RUN", "--no-animation", "--out", "OUT"],
+    "replay": ["replay", "--evaders-from", "RUN", "--out", "OUT/r.html"],
+    "crossplay": ["crossplay", "--pursuers", "RUN", "--evaders", "flee", "--out", "OUT"],
+    "robustness": ["robustness", "--runs", "RUN", "--side", "pursuers", "--out", "OUT"],
+}
+PLAY_SMALL = {
+    "crossplay": ["--episodes", "2"],
+    "robustness": ["--episodes", "2", "--families", "obs_noise", "--set", "obs_noise=[0]"],
+}
+
+
+def _play_argv(cmd: str, run_dir: Path, out: Path, *extra: str) -> list[str]:
+    argv = [a.replace("RUN", str(run_dir)).replace("OUT", str(out)) for a in PLAY_ARGV[cmd]]
+    progress = [] if cmd == "render" else ["--no-progress"]
+    return [*argv, *PLAY_SMALL.get(cmd, []), *progress, *extra]
+
+
+def _actions(policy: Any) -> Any:
+    """What a policy does on fixed observations: which checkpoint it holds."""
+    from pursuit.env.vector import VecEnv
+
+    return policy.act(VecEnv(policy.scenario, num_envs=4, seed=3).reset())
+
+
+def _only_older(run_dir: Path, tmp_path: Path) -> Path:
+    """A copy of ``run_dir`` without its newest checkpoint: what the fallback must load."""
+    dst = tmp_path / "older-only"
+    shutil.copytree(run_dir, dst)
+    shutil.rmtree(checkpoint.list_checkpoints(dst / "checkpoints")[-1])
+    return dst
+
+
+@pytest.mark.parametrize("cmd", list(PLAY_ARGV))
+def test_a_damaged_newest_checkpoint_is_refused_for_play_with_exit_3(
+    run_dir: Path, no_unpickling: list[Path], tmp_path: Path, capsys, cmd: str
+) -> None:
+    older, _ = checkpoint.list_checkpoints(run_dir / "checkpoints")
+    bad = _damage_newest(run_dir, _flip_bit("state.pt", 0.5), no_unpickling)
+    out = tmp_path / "out"
+    rc = main(_play_argv(cmd, run_dir, out))
+    err = capsys.readouterr().err
+    assert rc == EXIT_CHECKPOINT, err
+    assert str(bad / "state.pt") in err and "SHA-256 does not match" in err
+    assert "--checkpoint auto" in err and older.name in err  # how to opt in, and to what
+    assert "Traceback" not in err and "resuming" not in err
+    assert not out.exists() or not any(out.rglob("*"))  # nothing written
+
+
+def test_load_policy_refuses_a_damaged_newest_checkpoint(
+    run_dir: Path, no_unpickling: list[Path]
+) -> None:
+    bad = _damage_newest(run_dir, _truncate(0.5), no_unpickling)
+    with pytest.raises(CheckpointError, match="checkpoint='auto'") as info:
+        pursuit.load_policy(run_dir)
+    assert str(bad / "state.pt") in str(info.value) and "truncated" in str(info.value)
+
+
+def test_checkpoint_auto_loads_the_newest_intact_one_naming_it(
+    run_dir: Path, no_unpickling: list[Path], tmp_path: Path, capsys
+) -> None:
+    older, _ = checkpoint.list_checkpoints(run_dir / "checkpoints")
+    expected = _actions(pursuit.load_policy(_only_older(run_dir, tmp_path)))
+    bad = _damage_newest(run_dir, _flip_bit("state.pt", 0.5), no_unpickling)
+    with pytest.warns(UserWarning, match=f"loading the older .*{older.name} instead") as rec:
+        policy = pursuit.load_policy(run_dir, checkpoint="auto")
+    assert str(bad / "state.pt") in str(rec[0].message)
+    assert (_actions(policy) == expected).all()  # the older checkpoint's policy
+    # The CLI's opt-in: the same older policy, the same warning, exit 0.
+    argv = _play_argv("evaluate", run_dir, tmp_path, "--checkpoint", "auto", "--json")
+    with pytest.warns(UserWarning, match=f"loading the older .*{older.name} instead"):
+        assert main([*argv, str(tmp_path / "auto.json")]) == 0, capsys.readouterr().err
+    ref = _play_argv("evaluate", _only_older(run_dir, tmp_path / "2"), tmp_path, "--json")
+    assert main([*ref, str(tmp_path / "ref.json")]) == 0
+    auto, want = (json.loads((tmp_path / f).read_text()) for f in ("auto.json", "ref.json"))
+    assert {k: v for k, v in auto.items() if k != "pursuers"} == {
+        k: v for k, v in want.items() if k != "pursuers"
+    }
+
+
+def test_an_intact_run_loads_its_newest_checkpoint(base: Path, tmp_path: Path) -> None:
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no fallback, no warning
+        newest_policy = pursuit.load_policy(base)
+        auto = pursuit.load_policy(base, checkpoint="auto")
+    older = _actions(pursuit.load_policy(_only_older(base, tmp_path)))
+    assert (_actions(newest_policy) == _actions(auto)).all()
+    assert not (_actions(newest_policy) == older).all()  # the newest, not the older one
+
+
+def test_no_intact_checkpoint_is_refused_even_with_checkpoint_auto(
+    run_dir: Path, no_unpickling: list[Path]
+) -> None:
+    for ckpt in checkpoint.list_checkpoints(run_dir / "checkpoints"):
+        _truncate(0.5)(ckpt)
+        no_unpickling.append(ckpt)
+    for mode in ("newest", "auto"):
+        with pytest.raises(CheckpointError, match=r"no older checkpoint .* verifies either"):
+            pursuit.load_policy(run_dir, checkpoint=mode)

@@ -65,6 +65,7 @@ def evaluate_crossplay(
     progress: bool = False,
     workers: int = 1,
     only: Collection[tuple[str, str]] | None = None,
+    checkpoint: str = "newest",
 ) -> pd.DataFrame:
     """One row per (pursuer, evader) pair (:data:`COLUMNS`): rates over ``episodes`` paired
     episodes, ``lo``/``hi`` the success rate's Wilson 95 % interval over episodes.
@@ -73,14 +74,16 @@ def evaluate_crossplay(
     ``workers``: processes evaluating at once (the rows are the same for any number).
     ``only``: evaluate just these (pursuer, evader) pairs of names as given (the rows are
     those of the whole table: every pair seeds itself).
+    ``checkpoint``: "newest" refuses a run whose newest checkpoint is damaged; "auto" loads
+    its newest intact one (:func:`pursuit.load_policy`).
     """
     from tqdm.auto import tqdm
 
     if not isinstance(episodes, int) or episodes < 1:
         raise UsageError(f"--episodes: {episodes!r} out of range; allowed [1, inf)")
     check_workers(workers)
-    ps = contenders(pursuers, "pursuer", "--pursuers")
-    es = contenders(evaders, "evader", "--evaders")
+    ps = contenders(pursuers, "pursuer", "--pursuers", checkpoint)
+    es = contenders(evaders, "evader", "--evaders", checkpoint)
     cfg = common_scenario(ps + es, scenario, overrides)
     pairs = [(p, e) for p in ps for e in es if only is None or (p.name, e.name) in only]
     bar = tqdm(total=len(pairs) * episodes, unit="ep", disable=not progress, desc="crossplay")

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import contextlib
 import copy
-import difflib
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -46,6 +45,7 @@ class Contender:
     seed: int | None  # the run's training seed; None for a scripted name
     scenario: ScenarioConfig | None  # the run's training scenario
     policy: Any = field(default=None, repr=False)  # pursuit.policies.policy.Policy, lazily
+    checkpoint: str = "newest"  # which checkpoint loads: load_policy's ``checkpoint``
 
     def __getstate__(self) -> dict[str, Any]:
         """Pickled (for a pool worker) without the loaded policy, which reloads there."""
@@ -64,7 +64,7 @@ class Contender:
         from pursuit.policies.policy import load_policy
 
         if self.policy is None:
-            self.policy = load_policy(self.name)
+            self.policy = load_policy(self.name, checkpoint=self.checkpoint)
         return self.policy
 
     def player(self, cfg: ScenarioConfig, rng: np.random.Generator) -> Any:
@@ -107,28 +107,30 @@ def loaded(c: Contender) -> Contender:
     return c
 
 
-def contender(spec: str | Path, team: str, flag: str) -> Contender:
+def contender(spec: str | Path, team: str, flag: str, checkpoint: str = "newest") -> Contender:
     """The ``team`` of ``spec`` (a scripted name or a run folder); ``flag`` names the
-    command-line option in messages."""
+    command-line option in messages; a run folder's policy loads as
+    :func:`pursuit.load_policy` with ``checkpoint``."""
     if str(spec) in SCRIPTED:
         return Contender(str(spec), team, str(spec), None, None)
     path = Path(spec)
     if not path.is_dir():
-        near = difflib.get_close_matches(str(spec), SCRIPTED, n=1)
-        hint = f"; did you mean {near[0]!r}?" if near else ""
-        raise UsageError(
-            f"{flag}: {str(spec)!r} is unknown{hint} (a run folder, or one of "
-            f"{', '.join(SCRIPTED)})"
-        )
+        from pursuit.policies.policy import not_a_player
+
+        raise UsageError(not_a_player(flag, spec))
     run = read_config(path)
-    return Contender(str(spec), team, run.player(team), run.train.seed, run.scenario)
+    return Contender(
+        str(spec), team, run.player(team), run.train.seed, run.scenario, checkpoint=checkpoint
+    )
 
 
-def contenders(specs: Sequence[str | Path], team: str, flag: str) -> list[Contender]:
+def contenders(
+    specs: Sequence[str | Path], team: str, flag: str, checkpoint: str = "newest"
+) -> list[Contender]:
     """:func:`contender` of each spec, duplicates dropped; an empty list is a UsageError."""
     if not specs:
         raise UsageError(f"{flag}: no players given (run folders or {', '.join(SCRIPTED)})")
-    return [contender(s, team, flag) for s in dict.fromkeys(str(s) for s in specs)]
+    return [contender(s, team, flag, checkpoint) for s in dict.fromkeys(str(s) for s in specs)]
 
 
 def common_scenario(

@@ -224,6 +224,7 @@ def evaluate_robustness(
     progress: bool = False,
     log: Any = print,
     workers: int = 1,
+    checkpoint: str = "newest",
 ) -> pd.DataFrame:
     """Rows of ``robustness.csv`` (:data:`COLUMNS`): one per run × family × level, plus each
     run's clean evaluation and its worst attack per ε (family ``attack_worst``).
@@ -232,6 +233,8 @@ def evaluate_robustness(
     ``opponent``: "own" (each run's own other team), a run folder or a scripted name.
     ``workers``: processes evaluating at once (:func:`pursuit.experiments.parallel.ordered_map`;
     the rows are the same for any number).
+    ``checkpoint``: "newest" refuses a run whose newest checkpoint is damaged; "auto" loads
+    its newest intact one (:func:`pursuit.load_policy`).
     """
     from tqdm.auto import tqdm
 
@@ -243,9 +246,9 @@ def evaluate_robustness(
     check_workers(workers)
     team = SIDES[side]
     other = "evader" if team == "pursuer" else "pursuer"
-    victims = contenders(runs, team, "--runs")
+    victims = contenders(runs, team, "--runs", checkpoint)
     check_seeds(victims, "--runs")
-    opponents = _opponents(victims, other, opponent)
+    opponents = _opponents(victims, other, opponent, checkpoint)
     base = common_scenario(victims + opponents, scenario)
     jobs = []
     for v, o in zip(victims, opponents):
@@ -299,9 +302,11 @@ def _job(job: _Job) -> dict[str, float]:
         )
 
 
-def _opponents(victims: list[Contender], team: str, opponent: str | Path) -> list[Contender]:
+def _opponents(
+    victims: list[Contender], team: str, opponent: str | Path, checkpoint: str = "newest"
+) -> list[Contender]:
     if str(opponent) != "own":
-        one = contender(opponent, team, "--opponent")
+        one = contender(opponent, team, "--opponent", checkpoint)
         return [one] * len(victims)
     scripted = [v.name for v in victims if not v.is_run]
     if scripted:
@@ -309,7 +314,7 @@ def _opponents(victims: list[Contender], team: str, opponent: str | Path) -> lis
             f"--opponent own: {', '.join(scripted)} is scripted and has no own opponent; "
             "name one (a run folder or a scripted policy)"
         )
-    own = [contender(v.name, team, "--runs") for v in victims]
+    own = [contender(v.name, team, "--runs", checkpoint) for v in victims]
     for v, o in zip(victims, own):
         o.policy = v.load()  # one run folder, loaded once
     return own

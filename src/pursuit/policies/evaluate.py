@@ -58,14 +58,14 @@ def play(
     act = joint_action if act is None else act
     parts: list[dict[str, np.ndarray]] = []
     bar = tqdm(total=episodes, unit="ep", disable=not progress, desc="evaluate")
-    shown = 0.0
+    shown = 0
     for first in range(0, episodes, chunk):
         n = min(chunk, episodes - first)
         env = VecEnv(scenario, num_envs=n, seed=seed)
         env.state = env.state._replace(rng=env_keys(seed, n, first=first))
         obs = env.reset()
         got: dict[int, dict[str, Any]] = {}
-        finished = np.zeros(n, np.bool_)
+        shown_step = 0
         while len(got) < n:
             out = env.step(act(pursuers, evaders, obs))
             if out.done.any():
@@ -73,20 +73,28 @@ def play(
                 for k, e in enumerate(m["env"]):
                     if int(e) not in got:  # only each env's first episode
                         got[int(e)] = {c: m[c][k] for c in EPISODE_COLUMNS}
-                        finished[int(e)] = True
             obs = out.obs
-            # The bar moves every step: finished episodes count 1, running ones t / T (all
-            # episodes of a batch often end at the same step, T).
-            now = first + len(got) + float(env.state.t[~finished].sum()) / scenario.max_steps
-            bar.update(now - shown)
-            shown = now
+            # The bar counts whole finished episodes; the step of the batch's episodes shows
+            # beside it (all of a batch often end together, at the last step), every 1 %.
+            step = int(env.state.t.max()) if len(got) < n else scenario.max_steps
+            if progress and (step - shown_step) * 100 >= scenario.max_steps:
+                bar.set_postfix_str(f"step {step}/{scenario.max_steps}")
+                shown_step = step
+            bar.update(first + len(got) - shown)
+            shown = first + len(got)
         parts.append({c: np.array([got[e][c] for e in range(n)]) for c in EPISODE_COLUMNS})
     bar.close()
     return {c: np.concatenate([p[c] for p in parts]) for c in EPISODE_COLUMNS}
 
 
-def mean_ci(x: np.ndarray, z: float = 1.959963984540054) -> dict[str, float]:
-    """Mean with a normal-approximation 95 % interval (NaNs dropped)."""
+def mean_ci(
+    x: np.ndarray, z: float = 1.959963984540054, lo: float = -math.inf, hi: float = math.inf
+) -> dict[str, float]:
+    """Mean with a normal-approximation 95 % interval (NaNs dropped), clipped to the
+    quantity's range [``lo``, ``hi``]: a count or a step is never below 0 (or 1) nor above
+    what an episode allows. Clipping changes an interval only where the normal
+    approximation leaves that range — few episodes, or a mean near a bound; for many
+    episodes away from the bounds it is mean ± z·SE."""
     x = np.asarray(x, np.float64)
     x = x[~np.isnan(x)]
     n = len(x)
@@ -94,35 +102,47 @@ def mean_ci(x: np.ndarray, z: float = 1.959963984540054) -> dict[str, float]:
         return {"mean": math.nan, "lo": math.nan, "hi": math.nan, "n": 0}
     m = float(x.mean())
     h = z * float(x.std(ddof=1)) / math.sqrt(n) if n > 1 else math.nan
-    return {"mean": m, "lo": m - h, "hi": m + h, "n": n}
+    if math.isnan(h):
+        return {"mean": m, "lo": math.nan, "hi": math.nan, "n": n}
+    return {"mean": m, "lo": float(max(lo, m - h)), "hi": float(min(hi, m + h)), "n": n}
 
 
 def wilson_ci(k: int, n: int, z: float = 1.959963984540054) -> dict[str, float]:
-    """A proportion k/n with its Wilson 95 % interval."""
+    """A proportion k/n with its Wilson 95 % interval (always within [0, 1])."""
     if n == 0:
         return {"mean": math.nan, "lo": math.nan, "hi": math.nan, "n": 0}
     p = k / n
     d = 1 + z * z / n
     c = (p + z * z / (2 * n)) / d
     h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return {"mean": p, "lo": c - h, "hi": c + h, "n": n}
+    # Exactly 0 (1) when no (every) episode counts: c - h is 0 then but for rounding.
+    lo = 0.0 if k == 0 else max(0.0, c - h)
+    hi = 1.0 if k == n else min(1.0, c + h)
+    return {"mean": p, "lo": lo, "hi": hi, "n": n}
 
 
-def summarize(rows: Mapping[str, np.ndarray]) -> dict[str, Any]:
+def summarize(
+    rows: Mapping[str, np.ndarray], scenario: ScenarioConfig | None = None
+) -> dict[str, Any]:
     """Success rate, first-capture step (over successful episodes), capture events,
-    returns and collisions, each with a 95 % interval."""
+    returns and collisions, each with a 95 % interval: Wilson's for the rates, the normal
+    one clipped to what the quantity can be for the others (:func:`mean_ci`; the upper
+    bounds, from the episode length, only with ``scenario``)."""
     n = len(rows["success"])
+    steps, p, v = math.inf, math.inf, math.inf
+    if scenario is not None:
+        steps, p, v = scenario.max_steps, scenario.num_pursuers, scenario.num_evaders
     return {
         "episodes": n,
         "success_rate": wilson_ci(int(rows["success"].sum()), n),
-        "first_capture_step": mean_ci(rows["first_capture_step"]),
-        "capture_events": mean_ci(rows["capture_events"]),
+        "first_capture_step": mean_ci(rows["first_capture_step"], lo=1, hi=steps),
+        "capture_events": mean_ci(rows["capture_events"], lo=0, hi=steps * p),
         "return_pursuers": mean_ci(rows["return_pursuers"]),
         "return_evaders": mean_ci(rows["return_evaders"]),
         "collision_rate_pursuers": wilson_ci(int(rows["collided_pursuers"].sum()), n),
         "collision_rate_evaders": wilson_ci(int(rows["collided_evaders"].sum()), n),
-        "collision_steps_pursuers": mean_ci(rows["collision_steps_pursuers"]),
-        "collision_steps_evaders": mean_ci(rows["collision_steps_evaders"]),
+        "collision_steps_pursuers": mean_ci(rows["collision_steps_pursuers"], lo=0, hi=steps * p),
+        "collision_steps_evaders": mean_ci(rows["collision_steps_evaders"], lo=0, hi=steps * v),
     }
 
 
@@ -134,6 +154,7 @@ def evaluate(
     seed: int = 0,
     overrides: Mapping[str, Any] | None = None,
     progress: bool = False,
+    checkpoint: str = "newest",
 ) -> EvalResult:
     """Evaluate a pursuer player against an evader player on ``episodes`` paired episodes.
 
@@ -141,20 +162,29 @@ def evaluate(
     with ``act(obs_team (E, n, D)) -> (E, n, 2)`` (see :mod:`pursuit.policies.policy`).
     The scenario defaults to the first trained player's training scenario, else ``paper``;
     ``overrides`` are scenario keys, bare or under ``scenario`` (``{"scenario": "exp3"}``
-    picks a preset). Returns the per-episode rows and their summary with 95 % intervals.
+    picks a preset). A run folder loads as :func:`pursuit.load_policy` with ``checkpoint``:
+    "newest" refuses a damaged newest checkpoint, "auto" loads the newest intact one.
+    Returns the per-episode rows and their summary with 95 % intervals (:func:`summarize`).
     """
-    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
-        raise UsageError(f"--episodes: {episodes!r} out of range; allowed [1, inf)")
+    check_episodes(episodes)
     cfg = game_scenario((pursuers, evaders), scenario, overrides)
     rng = eval_rng(seed)
-    p = team_player(pursuers, "pursuer", cfg, rng)
-    e = team_player(evaders, "evader", cfg, rng)
+    p = team_player(pursuers, "pursuer", cfg, rng, checkpoint)
+    e = team_player(evaders, "evader", cfg, rng, checkpoint)
     rows = play(p, e, cfg, episodes, seed, progress=progress)
-    summary = summarize(rows)
+    summary = summarize(rows, cfg)
     summary.update(
         {"pursuers": player_name(pursuers), "evaders": player_name(evaders), "seed": seed}
     )
     return EvalResult(rows, summary)
+
+
+def check_episodes(episodes: Any, most: float = math.inf, name: str = "episodes") -> None:
+    """An episode count in [1, ``most``], or a UsageError naming ``name`` (the Python
+    parameter; the CLI checks its flag, ``--episodes``, with the same bounds first)."""
+    allowed = "[1, inf)" if most == math.inf else f"[1, {most:g}]"
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or not 1 <= episodes <= most:
+        raise UsageError(f"{name}: {episodes!r} out of range; allowed {allowed}")
 
 
 def game_scenario(

@@ -22,6 +22,8 @@ is taken) or such an object::
 from __future__ import annotations
 
 import difflib
+import os
+import warnings
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -34,7 +36,7 @@ from pursuit.config import ScenarioConfig
 from pursuit.config.run import ALGOS, SCRIPTED, RunConfig
 from pursuit.errors import CheckpointError, UsageError
 from pursuit.policies.scripted import make_scripted, unknown_name
-from pursuit.training import checkpoint
+from pursuit.training import checkpoint as ckpt
 from pursuit.training.runs import RunPaths, read_config
 
 COMPAT_FIELDS = ("num_pursuers", "num_evaders", "sensor_rays", "pursuer_obs_dim", "evader_obs_dim")
@@ -160,9 +162,22 @@ class Policy:
         return f"Policy({self.source}: pursuers {self.run.pursuers}, evaders {self.run.evaders})"
 
 
-def load_policy(run_dir: str | Path, device: str = "cpu", auto: bool = True) -> Policy:
-    """The policies of the newest valid checkpoint of a run folder (``auto``: fall back
-    to an older valid checkpoint if the newest is damaged)."""
+#: What ``checkpoint=`` (``--checkpoint``) accepts: ``newest`` loads a run's newest checkpoint
+#: and refuses (CheckpointError, exit 3) when it does not verify; ``auto`` loads the newest
+#: one that verifies instead, with a warning naming both (as ``train --resume auto``).
+CHECKPOINT_CHOICES = ("newest", "auto")
+
+
+def load_policy(run_dir: str | Path, device: str = "cpu", checkpoint: str = "newest") -> Policy:
+    """The policies of a run folder's newest checkpoint.
+
+    A newest checkpoint that does not verify (corrupt, truncated, of another format) is
+    refused with a CheckpointError naming the file — never an older policy in silence. With
+    ``checkpoint="auto"`` the newest checkpoint that verifies is loaded instead, with a
+    warning naming the damaged one and the one loaded.
+    """
+    if checkpoint not in CHECKPOINT_CHOICES:
+        raise UsageError(unknown_name("checkpoint", checkpoint, CHECKPOINT_CHOICES))
     run_dir = Path(run_dir)
     run = read_config(run_dir)
     run = RunConfig(
@@ -172,12 +187,43 @@ def load_policy(run_dir: str | Path, device: str = "cpu", auto: bool = True) -> 
         learner=run.learner,
         train=_with_device(run, device),
     )
-    path = checkpoint.latest(RunPaths(run_dir).checkpoints, auto=auto)
-    if path is None:
-        raise CheckpointError(f"{run_dir}: no checkpoint yet (train first)")
+    path = _checkpoint_to_load(RunPaths(run_dir).checkpoints, run_dir, checkpoint == "auto")
     learner = Learner(run, seed=0)
-    learner.load_state_dict(checkpoint.load(path, files=("state.pt",))["state.pt"]["learner"])
+    learner.load_state_dict(ckpt.load(path, files=("state.pt",))["state.pt"]["learner"])
     return Policy(run, learner, run_dir)
+
+
+def _checkpoint_to_load(root: Path, run_dir: Path, auto: bool) -> Path:
+    """The newest checkpoint under ``root``; if it does not verify, a CheckpointError saying
+    how to opt in to an older one, or with ``auto`` the newest one that verifies."""
+    found = ckpt.list_checkpoints(root)
+    if not found:
+        raise CheckpointError(f"{run_dir}: no checkpoint yet (train first)")
+    try:
+        ckpt.verify(found[-1])
+        return found[-1]
+    except CheckpointError as exc:
+        damaged = exc
+    intact = next((c for c in reversed(found[:-1]) if _ok(c)), None)
+    if intact is None:
+        raise CheckpointError(
+            f"{damaged}; no older checkpoint of {run_dir} verifies either (train it again)"
+        ) from None
+    if not auto:
+        raise CheckpointError(
+            f"{damaged}. Not loading an older policy in silence: pass --checkpoint auto "
+            f"(Python: checkpoint='auto') to load the newest intact checkpoint, {intact.name}"
+        ) from None
+    warnings.warn(f"{damaged}; loading the older {intact} instead", stacklevel=3)
+    return intact
+
+
+def _ok(path: Path) -> bool:
+    try:
+        ckpt.verify(path)
+        return True
+    except CheckpointError:
+        return False
 
 
 def _with_device(run: RunConfig, device: str) -> Any:
@@ -220,8 +266,28 @@ def player_source(spec: Any, team: str) -> Any:
             f"(pursuit train --{team}s {spec} --run-dir runs/{spec}) and pass "
             f"{flag} runs/{spec}"
         )
-    raise UsageError(
-        unknown_name(flag, str(spec), SCRIPTED, also="a run folder, or one of", nearest=SCRIPTED)
+    raise UsageError(not_a_player(flag, spec))
+
+
+def not_a_player(flag: str, spec: str | Path) -> str:
+    """The one message for a player that is neither a folder nor a scripted name: a path
+    (it has a separator) is no such folder, with a near sibling folder if there is one; a
+    bare word may be a misspelt scripted name, and the message lists them."""
+    text, path = str(spec), Path(spec)
+    if path.exists():
+        return f"{flag}: {text!r} is a file, not a run folder (the --run-dir of pursuit train)"
+    if "/" in text or os.sep in text:
+        parent = path.parent
+        near: list[str] = []
+        if parent.is_dir():
+            names = [d.name for d in parent.iterdir() if d.is_dir()]
+            near = difflib.get_close_matches(path.name, names, n=1)
+        hint = f"; did you mean {str(parent / near[0])!r}?" if near else ""
+        return (
+            f"{flag}: {text!r}: no such folder{hint} (a run folder: the --run-dir of pursuit train)"
+        )
+    return unknown_name(
+        flag, text, SCRIPTED, also="no such folder, and not one of", nearest=SCRIPTED
     )
 
 
@@ -236,12 +302,19 @@ def player_scenario(players: tuple[Any, ...]) -> ScenarioConfig | str:
     return "paper"
 
 
-def team_player(spec: Any, team: str, scenario: ScenarioConfig, rng: np.random.Generator) -> Any:
-    """The team player of ``team`` for a spec (see :func:`player_source`)."""
+def team_player(
+    spec: Any,
+    team: str,
+    scenario: ScenarioConfig,
+    rng: np.random.Generator,
+    checkpoint: str = "newest",
+) -> Any:
+    """The team player of ``team`` for a spec (see :func:`player_source`); a run folder's
+    policy loads as :func:`load_policy` with ``checkpoint``."""
     src = player_source(spec, team)
     if isinstance(src, str):
         return make_scripted(src, team, scenario, rng=rng)
-    policy = load_policy(src) if isinstance(src, Path) else src
+    policy = load_policy(src, checkpoint=checkpoint) if isinstance(src, Path) else src
     if not isinstance(policy, Policy):
         return policy  # the user's own object
     diff = compatibility(policy.scenario, scenario)

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from pursuit.config import ScenarioConfig
+from pursuit.env.metrics import json_ready
 from pursuit.errors import UsageError
 from pursuit.policies.draw import animate as write_animation
 from pursuit.policies.draw import plot_trajectories, save_figure
@@ -25,6 +26,8 @@ from pursuit.policies.rollout import Trajectory, _label, rollout
 __all__ = ["record_players", "render_players", "render_trajectory", "summary_line"]
 
 Scenario = str | Path | ScenarioConfig | None
+#: The most episodes one ``record_players`` call records.
+MAX_RECORDED = 10_000
 
 
 def game(
@@ -33,16 +36,18 @@ def game(
     scenario: Scenario,
     overrides: Mapping[str, Any] | None,
     seed: int,
+    checkpoint: str = "newest",
 ) -> tuple[ScenarioConfig, Any, Any, str]:
     """The scenario of a game of two players (:func:`pursuit.policies.evaluate.game_scenario`),
-    the two team players (scripted ones seeded from ``seed``) and the scenario's label."""
+    the two team players (scripted ones seeded from ``seed``; run folders loaded as
+    :func:`pursuit.load_policy` with ``checkpoint``) and the scenario's label."""
     from pursuit.policies.evaluate import game_scenario
     from pursuit.policies.policy import team_player
 
     config = game_scenario((pursuers, evaders), scenario, overrides)
     rng_p, rng_e = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2))
-    pol_p = team_player(pursuers, "pursuer", config, rng_p)
-    pol_e = team_player(evaders, "evader", config, rng_e)
+    pol_p = team_player(pursuers, "pursuer", config, rng_p, checkpoint)
+    pol_e = team_player(evaders, "evader", config, rng_e, checkpoint)
     return config, pol_p, pol_e, _game_label((pursuers, evaders), scenario, overrides)
 
 
@@ -53,9 +58,10 @@ def _play(
     overrides: Mapping[str, Any] | None,
     seed: int,
     episode: int,
+    checkpoint: str = "newest",
 ) -> Trajectory:
     """Episode ``episode`` under ``seed`` (evaluate's episode k: the same start)."""
-    config, pol_p, pol_e, label = game(pursuers, evaders, scenario, overrides, seed)
+    config, pol_p, pol_e, label = game(pursuers, evaders, scenario, overrides, seed, checkpoint)
     traj = rollout(config, pol_p, pol_e, seed, episode=episode)
     traj.info["scenario"] = label
     return traj
@@ -85,6 +91,7 @@ def record_players(
     episodes: int = 1,
     out: Path | str = Path("rollout-output"),
     progress: bool = True,
+    checkpoint: str = "newest",
 ) -> dict[str, Any]:
     """Record ``episodes`` episodes of two players into ``out``; draws nothing.
 
@@ -92,16 +99,18 @@ def record_players(
     (paired). Writes ``trajectory-K.npz`` (:class:`Trajectory`, K = 0 … episodes − 1) and
     ``metrics.json`` (who played, the seed, the scenario and each episode's metrics);
     prints one summary line per episode and where the files went. Returns the paths
-    (``trajectories``: list, ``metrics``).
+    (``trajectories``: list, ``metrics``). A run folder loads as :func:`pursuit.load_policy`
+    with ``checkpoint`` ("newest" refuses a damaged newest checkpoint, "auto" falls back).
     """
     from tqdm.auto import tqdm
 
-    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
-        raise UsageError(f"--episodes: {episodes!r} out of range; allowed [1, 10000]")
+    from pursuit.policies.evaluate import check_episodes
+
+    check_episodes(episodes, MAX_RECORDED)
     out = Path(out)
     trajs, files = [], []
     for k in tqdm(range(episodes), desc="rollout", unit="ep", disable=not progress, leave=False):
-        traj = _play(pursuers, evaders, scenario, overrides, seed, k)
+        traj = _play(pursuers, evaders, scenario, overrides, seed, k, checkpoint)
         traj.info["episode"] = k
         trajs.append(traj)
     out.mkdir(parents=True, exist_ok=True)
@@ -118,7 +127,7 @@ def record_players(
         "config": first.config,
     }
     metrics = out / "metrics.json"
-    metrics.write_text(json.dumps(record, indent=2) + "\n")
+    metrics.write_text(json.dumps(json_ready(record), indent=2, allow_nan=False) + "\n")
     shown = f"{files[0]}" if len(files) == 1 else f"{files[0]} … {files[-1].name}"
     print(f"wrote {shown} and {metrics}")
     return {"trajectories": files, "metrics": metrics}
@@ -133,12 +142,17 @@ def render_players(
     out: Path | str = Path("render-output"),
     animate: bool = True,
     episode: int = 0,
+    checkpoint: str = "newest",
 ) -> dict[str, Path]:
-    """Play episode ``episode`` of two players and draw it: ``trajectory.png`` and, if
-    ``animate``, ``episode.gif`` in ``out``. The scenario defaults to the first trained
-    player's, else ``paper``. Prints a one-line summary and where the files went."""
-    traj = _play(pursuers, evaders, scenario, overrides, seed, episode)
-    return _draw(traj, Path(out), "trajectory.png", "episode.gif", animate)
+    """Play episode ``episode`` (K) of two players and draw it: ``trajectory-K.png`` and, if
+    ``animate``, ``trajectory-K.gif`` in ``out`` — the names :func:`render_trajectory` gives
+    ``pursuit rollout``'s ``trajectory-K.npz`` of the same episode. The scenario defaults to
+    the first trained player's, else ``paper``; run folders load as
+    :func:`pursuit.load_policy` with ``checkpoint``. Prints a one-line summary and where the
+    files went."""
+    traj = _play(pursuers, evaders, scenario, overrides, seed, episode, checkpoint)
+    stem = f"trajectory-{episode}"
+    return _draw(traj, Path(out), f"{stem}.png", f"{stem}.gif", animate)
 
 
 def render_trajectory(

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import html
 import json
-import math
 import re
 from collections.abc import Mapping, Sequence
 from importlib import resources
@@ -27,6 +26,7 @@ from matplotlib.colors import to_hex
 from tqdm.auto import tqdm
 
 from pursuit.config import ScenarioConfig
+from pursuit.env.metrics import json_ready
 from pursuit.env.params import make_params
 from pursuit.errors import UsageError
 from pursuit.policies.draw import _OBSTACLE, _colors, _default_title
@@ -53,11 +53,6 @@ _RAY_MAP = "Greens"  # sensor readings: dark green = an obstacle close, pale = n
 def _q(a: np.ndarray) -> list[int]:
     """Flattened, quantised to integers in thousandths (C order)."""
     return np.rint(np.asarray(a, np.float64) * SCALE).astype(np.int64).ravel().tolist()
-
-
-def _finite(v: Any) -> Any:
-    """JSON has no NaN or infinity: they become null."""
-    return None if isinstance(v, float) and not math.isfinite(v) else v
 
 
 def _runs(flags: np.ndarray) -> list[tuple[int, int]]:
@@ -109,8 +104,8 @@ def episode_payload(traj: Trajectory, index: int = 0) -> dict[str, Any]:
     return {
         "index": index,
         "title": _default_title(traj),
-        "info": {k: _finite(v) for k, v in traj.info.items()},
-        "metrics": {k: _finite(v) for k, v in traj.metrics.items()},
+        "info": json_ready(traj.info),
+        "metrics": json_ready(traj.metrics),
         "scenario": _scenario_view(config),
         "names": list(traj.agent_names),
         "num_pursuers": n_p,
@@ -228,20 +223,20 @@ def record_episodes(
     seed: int = 0,
     episodes: int = 1,
     progress: bool = False,
+    checkpoint: str = "newest",
 ) -> list[Trajectory]:
     """Episodes 0 … ``episodes``-1 of two players (scripted names or run folders), from the
     same starts as ``evaluate`` with this seed: deterministic players replay its episodes.
 
     The scenario and ``overrides`` resolve as for ``evaluate`` (the first trained player's
-    training scenario by default, else ``paper``).
+    training scenario by default, else ``paper``); run folders load as
+    :func:`pursuit.load_policy` with ``checkpoint``.
     """
+    from pursuit.policies.evaluate import check_episodes
     from pursuit.policies.render import game
 
-    if isinstance(episodes, bool) or not isinstance(episodes, int):
-        raise UsageError(f"--episodes: expected an integer, got {episodes!r}")
-    if not 1 <= episodes <= MAX_EPISODES:
-        raise UsageError(f"--episodes: {episodes} out of range; allowed [1, {MAX_EPISODES}]")
-    config, pol_p, pol_e, label = game(pursuers, evaders, scenario, overrides, seed)
+    check_episodes(episodes, MAX_EPISODES)
+    config, pol_p, pol_e, label = game(pursuers, evaders, scenario, overrides, seed, checkpoint)
     trajs = []
     for k in tqdm(range(episodes), desc="replay", unit="ep", disable=not progress, leave=False):
         traj = rollout(config, pol_p, pol_e, seed, episode=k)
@@ -251,18 +246,20 @@ def record_episodes(
 
 
 def replay_players(
-    pursuers: str | Path | None,
-    evaders: str | Path | None,
-    out: str | Path,
+    pursuers: str | Path | None = None,
+    evaders: str | Path | None = None,
+    out: str | Path = "replay.html",
     trajectories: Sequence[str | Path] = (),
     scenario: str | Path | None = None,
     overrides: Mapping[str, Any] | None = None,
     seed: int = 0,
     episodes: int = 1,
     progress: bool = True,
+    checkpoint: str = "newest",
 ) -> Path:
-    """The ``replay`` command: record episodes of two players, or read ``trajectory.npz``
-    files, and write them as one HTML page; prints what it holds and where it went."""
+    """The ``replay`` command: record episodes of two players (None: greedy pursuers, a
+    fleeing evader — as ``rollout`` and ``render``), or read ``trajectory.npz`` files, and
+    write them as one HTML page; prints what it holds and where it went."""
     if trajectories:
         if pursuers is not None or evaders is not None:
             raise UsageError("replay: give --trajectory, or --pursuers-from/--evaders-from")
@@ -270,10 +267,17 @@ def replay_players(
         if missing:
             raise UsageError(f"--trajectory: no such file: {', '.join(missing)}")
         trajs = [Trajectory.load(p) for p in trajectories]
-    elif pursuers is None or evaders is None:
-        raise UsageError("replay: --pursuers-from and --evaders-from are both needed")
     else:
-        trajs = record_episodes(pursuers, evaders, scenario, overrides, seed, episodes, progress)
+        trajs = record_episodes(
+            "greedy" if pursuers is None else pursuers,
+            "flee" if evaders is None else evaders,
+            scenario,
+            overrides,
+            seed,
+            episodes,
+            progress,
+            checkpoint,
+        )
     path = write_replay(trajs, out)
     caught = sum(t.metrics.get("first_capture_step") is not None for t in trajs)
     steps = sum(t.num_steps for t in trajs)
