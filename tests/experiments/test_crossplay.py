@@ -198,3 +198,49 @@ def test_a_reproduction_evaluates_only_its_new_pairs(as_reproduction, tmp_path, 
     evaluations.crossplay(grown, [0, 1], episodes=3, log=lambda _: None)
     assert asked == [7]  # its row of pairs (it plays no evader)
     assert csv.read_bytes() == (whole / "eval" / "crossplay" / "crossplay.csv").read_bytes()
+
+
+# --------------------------------------------------------------------------- what a group is
+def _copy_with(src: Path, dst: Path, **train: object) -> Path:
+    """A copy of run folder ``src`` whose config.toml differs in the ``train`` fields given."""
+    import shutil
+
+    from pursuit.config.run import load_run
+    from pursuit.training.runs import write_config
+
+    shutil.copytree(src, dst)
+    write_config(dst, load_run(None, dst / "config.toml", overrides={"train": train}))
+    return dst
+
+
+def test_a_group_is_seeds_of_one_experiment(trained_runs, tmp_path: Path, capsys) -> None:
+    """The runs of one algorithm on a side are pooled as seeds: the same seed twice, or
+    runs trained differently (here: another episode count), are refused (exit 2, naming
+    both runs and the field) before anything is evaluated; a run that differs only in
+    how it was saved and logged (checkpoint_every, seed) is a seed of the same experiment."""
+    from pursuit.errors import UsageError
+    from pursuit.experiments.players import check_seeds, contenders
+
+    s0, s1 = trained_runs["maddpg_s0"], trained_runs["maddpg_s1"]
+    longer = _copy_with(s1, tmp_path / "longer", episodes=4000)
+    saved_often = _copy_with(s1, tmp_path / "often", seed=5, checkpoint_every=1)
+    evs = ["flee"]
+    with pytest.raises(UsageError, match=r"train\.episodes"):
+        evaluate_crossplay([s0, longer], evs, episodes=2)
+    with pytest.raises(UsageError, match="with training seed 0"):  # as pursuers, both seed 0
+        evaluate_crossplay([s0, trained_runs["evaders_a2maddpg_s0"]], evs, episodes=2)
+    check_seeds(contenders([s0, s1, saved_often], "pursuer", "--pursuers"), "--pursuers")
+    out = tmp_path / "cp"
+    code = main(
+        ["crossplay", "--pursuers", str(s0), str(longer), "--evaders", "flee"]
+        + ["--out", str(out), "--no-progress", "--episodes", "2"]
+    )
+    err = capsys.readouterr().err
+    assert code == 2 and "Traceback" not in err
+    assert str(longer) in err and "train.episodes" in err and "separate calls" in err
+    assert not (out / "crossplay.csv").exists()
+    code = main(
+        ["robustness", "--runs", str(s0), str(longer), "--side", "pursuers"]
+        + ["--out", str(tmp_path / "rb"), "--no-progress", "--episodes", "2"]
+    )
+    assert code == 2 and "train.episodes" in capsys.readouterr().err

@@ -28,6 +28,7 @@ from pursuit.experiments import paper
 from pursuit.experiments.parallel import check_workers, ordered_map
 from pursuit.experiments.players import (
     Contender,
+    check_seeds,
     common_scenario,
     contenders,
     loaded,
@@ -84,6 +85,8 @@ def evaluate_crossplay(
     check_workers(workers)
     ps = contenders(pursuers, "pursuer", "--pursuers", checkpoint)
     es = contenders(evaders, "evader", "--evaders", checkpoint)
+    check_seeds(ps, "--pursuers")
+    check_seeds(es, "--evaders")
     cfg = common_scenario(ps + es, scenario, overrides)
     pairs = [(p, e) for p in ps for e in es if only is None or (p.name, e.name) in only]
     bar = tqdm(total=len(pairs) * episodes, unit="ep", disable=not progress, desc="crossplay")

@@ -46,6 +46,7 @@ class Contender:
     scenario: ScenarioConfig | None  # the run's training scenario
     policy: Any = field(default=None, repr=False)  # pursuit.policies.policy.Policy, lazily
     checkpoint: str = "newest"  # which checkpoint loads: load_policy's ``checkpoint``
+    trained: dict[str, Any] | None = field(default=None, repr=False)  # run config, flattened
 
     def __getstate__(self) -> dict[str, Any]:
         """Pickled (for a pool worker) without the loaded policy, which reloads there."""
@@ -120,7 +121,13 @@ def contender(spec: str | Path, team: str, flag: str, checkpoint: str = "newest"
         raise UsageError(not_a_player(flag, spec))
     run = read_config(path)
     return Contender(
-        str(spec), team, run.player(team), run.train.seed, run.scenario, checkpoint=checkpoint
+        str(spec),
+        team,
+        run.player(team),
+        run.train.seed,
+        run.scenario,
+        checkpoint=checkpoint,
+        trained=flatten(to_dict(run)),
     )
 
 
@@ -157,10 +164,28 @@ def common_scenario(
     return load_scenario(scenario, **dict(overrides or {}))
 
 
+#: Run-config fields in which the runs of one group may differ besides the seed: they change
+#: how fast or how often a run is saved and logged, not what it learns.
+NOT_THE_EXPERIMENT = frozenset(
+    {
+        "train.seed",
+        "train.device",
+        "train.threads",
+        "train.log_every",
+        "train.checkpoint_every",
+        "train.keep_checkpoints",
+    }
+)
+
+
 def check_seeds(players: Sequence[Contender], flag: str) -> None:
-    """Refuse two run folders of one algorithm with the same training seed: a group's
-    interval is over seeds, so the same seed twice would count one replicate twice."""
+    """Refuse a group (the run folders of one algorithm, pooled into one mean and interval
+    over seeds) that is not replicates of one experiment: two runs with the same training
+    seed would count one replicate twice, and runs whose configurations differ in more
+    than :data:`NOT_THE_EXPERIMENT` (another preset, episode count, opponent or
+    hyper-parameter) are different experiments."""
     seen: dict[tuple[str, int], str] = {}
+    first: dict[str, Contender] = {}
     for c in players:
         if c.seed is None:
             continue
@@ -171,6 +196,22 @@ def check_seeds(players: Sequence[Contender], flag: str) -> None:
                 f"{c.seed}; a group's runs must differ in seed"
             )
         seen[key] = c.name
+        lead = first.setdefault(c.algorithm, c)
+        a, b = lead.trained or {}, c.trained or {}
+        diff = {
+            k: (a.get(k), b.get(k))
+            for k in sorted(set(a) | set(b))
+            if k not in NOT_THE_EXPERIMENT and a.get(k) != b.get(k)
+        }
+        if diff:
+            shown = list(diff.items())
+            fields = ", ".join(f"{k}: {x} vs {y}" for k, (x, y) in shown[:4])
+            more = f" and {len(shown) - 4} more" if len(shown) > 4 else ""
+            raise UsageError(
+                f"{flag}: {lead.name} and {c.name} are both {c.algorithm} but were trained "
+                f"differently ({fields}{more}); the runs of one algorithm are pooled as seeds "
+                "of one experiment: evaluate them in separate calls"
+            )
 
 
 def summary(rows: Mapping[str, np.ndarray]) -> dict[str, float]:
