@@ -212,7 +212,9 @@ def _checkpoint_to_load(root: Path, run_dir: Path, auto: bool) -> Path:
     if not auto:
         raise CheckpointError(
             f"{damaged}. Not loading an older policy in silence: pass --checkpoint auto "
-            f"(Python: checkpoint='auto') to load the newest intact checkpoint, {intact.name}"
+            "(evaluate, rollout, render, replay, robustness, crossplay; Python: "
+            f"checkpoint='auto') to load the newest intact checkpoint, {intact.name}, or "
+            f"delete {run_dir} and train it again (a reproduction retrains what it lacks)"
         ) from None
     warnings.warn(f"{damaged}; loading the older {intact} instead", stacklevel=3)
     return intact
