@@ -273,6 +273,7 @@ def test_resume_uses_the_run_config_and_says_when_finished(tmp_path: Path, capsy
     out = capsys.readouterr().out
     assert f"{run} already has 30 episodes, more than --episodes 10: nothing to train" in out
     assert "--episodes N with N above 30" in out and "trained" not in out
+    assert read_config(run).train.episodes == 30  # the folder keeps its target, not 10
     assert main([*resume, "--set", "learner.gamma=0.9"]) == 3  # refused as before
     assert "learner.gamma: 0.95 → 0.9" in capsys.readouterr().err
     assert main([*resume, "--preset", "smoke"]) == 2

@@ -231,16 +231,16 @@ def test_a_group_is_seeds_of_one_experiment(trained_runs, tmp_path: Path, capsys
         evaluate_crossplay([s0, trained_runs["evaders_a2maddpg_s0"]], evs, episodes=2)
     check_seeds(contenders([s0, s1, saved_often], "pursuer", "--pursuers"), "--pursuers")
     out = tmp_path / "cp"
+    tail = ["--no-progress", "--episodes", "2", "--out"]
     code = main(
-        ["crossplay", "--pursuers", str(s0), str(longer), "--evaders", "flee"]
-        + ["--out", str(out), "--no-progress", "--episodes", "2"]
+        ["crossplay", "--pursuers", str(s0), str(longer), "--evaders", "flee", *tail, str(out)]
     )
     err = capsys.readouterr().err
     assert code == 2 and "Traceback" not in err
     assert str(longer) in err and "train.episodes" in err and "separate calls" in err
     assert not (out / "crossplay.csv").exists()
+    rb = tmp_path / "rb"
     code = main(
-        ["robustness", "--runs", str(s0), str(longer), "--side", "pursuers"]
-        + ["--out", str(tmp_path / "rb"), "--no-progress", "--episodes", "2"]
+        ["robustness", "--runs", str(s0), str(longer), "--side", "pursuers", *tail, str(rb)]
     )
     assert code == 2 and "train.episodes" in capsys.readouterr().err

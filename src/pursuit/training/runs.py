@@ -18,6 +18,7 @@ loop.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import fcntl
 import json
 import os
@@ -356,8 +357,21 @@ def prepare_run_dir(run_dir: Path, run: RunConfig, resume: bool, overwrite: bool
             f"{run_dir}: cannot resume with a different configuration: {format_diff(blocking)}"
         )
     if diff:
-        write_config(run_dir, run)
+        if run.train.episodes < episodes_saved(run_dir):  # nothing to train: the folder
+            # keeps its own target rather than one below the episodes it already holds
+            train = dataclasses.replace(run.train, episodes=old.train.episodes)
+            run = dataclasses.replace(run, train=train)
+        if config_diff(old, run):
+            write_config(run_dir, run)
     return True
+
+
+def episodes_saved(run_dir: Path) -> int:
+    """The episode count of the run's newest checkpoint (its name says it), 0 without one."""
+    folder = RunPaths(run_dir).checkpoints
+    names = [p.name for p in folder.iterdir()] if folder.is_dir() else []
+    counts = [n.removeprefix("ckpt-").split("-")[0] for n in names if n.startswith("ckpt-")]
+    return max((int(c) for c in counts if c.isdigit()), default=0)
 
 
 def _entries(folder: Path) -> list[Path]:
