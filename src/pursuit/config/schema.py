@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
+import os
 import tomllib
 import types
 import typing
@@ -245,9 +246,17 @@ def read_preset(name: str, folder: str = "presets", key: str = "scenario") -> di
 def read_toml(path: str | Path) -> dict[str, Any]:
     """Parse a TOML file, turning syntax errors into a ConfigError naming the file."""
     p = Path(path)
-    if not p.is_file():
+    # Anything readable: a file, or a pipe such as bash's <(…) (/dev/fd/63), read once.
+    if not os.path.exists(p):
         raise ConfigError("", f"config file {str(p)!r} does not exist")
+    if p.is_dir():
+        raise ConfigError("", f"config file {str(p)!r} is a folder, not a TOML file")
     try:
-        return tomllib.loads(p.read_text())
+        text = p.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        why = exc.strerror if isinstance(exc, OSError) else str(exc)
+        raise ConfigError("", f"config file {str(p)!r} cannot be read: {why}") from None
+    try:
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError("", f"{p}: invalid TOML: {exc}") from None
