@@ -134,3 +134,32 @@ def test_no_doc_cites_a_file_users_do_not_have() -> None:
     files = [README, *root.glob("docs/*.md"), *root.glob("src/pursuit/**/*.py")]
     bad = [str(f.relative_to(root)) for f in files if "SPEC §" in f.read_text()]
     assert not bad, f"cite docs/spec.md §N, not SPEC §N: {bad}"
+
+
+def exit_code_table(doc: Path) -> dict[int, str]:
+    """The "meaning" column of ``doc``'s exit-code table (``| code | meaning | …``), by
+    code, its Markdown code spans as plain text."""
+    rows: dict[int, str] = {}
+    lines = doc.read_text().splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith("| code | meaning |"))
+    for line in lines[start + 2 :]:
+        if not line.startswith("|"):
+            break
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        rows[int(cells[0])] = cells[1].replace("`", "")
+    return rows
+
+
+@pytest.mark.parametrize("doc", [README, README.parent / "docs" / "reliability.md"])
+def test_exit_code_tables_say_what_the_source_says(doc: Path) -> None:
+    from pursuit.errors import EXIT_MEANINGS
+
+    assert exit_code_table(doc) == dict(EXIT_MEANINGS)
+
+
+def test_help_lists_every_exit_code_as_the_readme(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    for code, meaning in exit_code_table(README).items():
+        assert f" {code} {meaning}" in text, code

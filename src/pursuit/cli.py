@@ -1,10 +1,7 @@
 """The ``pursuit`` command: thin — parse, validate, call the API, map errors to exit codes.
 
-Exit codes: 0 ok · 1 internal error (a bug) · 2 bad input (configuration, command line, a
-run folder another process is writing, --resume without a run) · 3 unusable checkpoint ·
-4 numerical fault in training · 5 some runs of a sweep failed · 75 interrupted after saving
-(resume with --resume) · 130 a second interrupt. Set PURSUIT_DEBUG=1 to see full
-tracebacks.
+The exit codes are :data:`pursuit.errors.EXIT_MEANINGS` (``pursuit --help`` lists them).
+Set PURSUIT_DEBUG=1 to see full tracebacks.
 """
 
 from __future__ import annotations
@@ -29,9 +26,43 @@ Handler = Callable[[argparse.Namespace], int | None]
 
 
 class _Parser(argparse.ArgumentParser):
+    """No abbreviated options (``--pursuer`` is not silently ``--pursuers``: an option
+    added later would change what an old command line means); errors exit 2."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("allow_abbrev", False)
+        super().__init__(*args, **kwargs)
+
     def error(self, message: str) -> Any:  # argparse's own exit code is 2 too
         self.print_usage(sys.stderr)
         self.exit(EXIT_USAGE, f"pursuit: error: {message}\n")
+
+
+class _SubParser(_Parser):
+    """A subcommand's parser: arguments it does not know are reported by it — its own usage
+    line and a "did you mean" among its options — not handed up to ``pursuit``'s, whose
+    usage says nothing about the subcommand."""
+
+    def parse_known_args(self, args: Any = None, namespace: Any = None) -> Any:
+        ns, extras = super().parse_known_args(args, namespace)
+        if extras:
+            self.error(unknown_arguments(self, extras))
+        return ns, extras
+
+
+def unknown_arguments(parser: argparse.ArgumentParser, extras: Sequence[str]) -> str:
+    """argparse's "unrecognized arguments" line, with the closest option of ``parser`` to
+    each unknown one (difflib), where one is close."""
+    import difflib
+
+    known = [o for a in parser._actions for o in a.option_strings if o.startswith("--")]
+    hints = []
+    for arg in extras:
+        if arg.startswith("--"):
+            close = difflib.get_close_matches(arg.split("=", 1)[0], known, n=1)
+            hints += [c for c in close if c not in hints]
+    text = f"unrecognized arguments: {' '.join(extras)}"
+    return text + (f"; did you mean {' or '.join(hints)}?" if hints else "")
 
 
 class _Help(argparse.RawDescriptionHelpFormatter):
@@ -727,7 +758,7 @@ def _experiment_parsers(sub: Any) -> None:
 
 def _config_parser(sub: Any) -> None:
     p = _sub(sub, "config", "show the resolved configuration a run would use")
-    inner = p.add_subparsers(dest="config_command", required=True, parser_class=_Parser)
+    inner = p.add_subparsers(dest="config_command", required=True, parser_class=_SubParser)
     q = _sub(
         inner,
         "show",
@@ -743,18 +774,32 @@ def _config_parser(sub: Any) -> None:
     q.set_defaults(handler=_cmd_config_show, **none)  # the train flags _train_overrides reads
 
 
+def exit_codes_help(width: int = 88) -> str:
+    """``pursuit --help``'s list of exit codes, from :data:`pursuit.errors.EXIT_MEANINGS`."""
+    import textwrap
+
+    from pursuit.errors import EXIT_MEANINGS
+
+    lines = ["Exit codes:"]
+    for code, meaning in EXIT_MEANINGS:
+        lines += textwrap.wrap(
+            meaning, width, initial_indent=f"  {code:<5}", subsequent_indent=" " * 7
+        )
+    return "\n".join([*lines, "Set PURSUIT_DEBUG=1 to see full tracebacks."])
+
+
 def build_parser() -> argparse.ArgumentParser:
     from pursuit import __version__
 
     parser = _Parser(
         prog="pursuit",
         description="Multi-agent pursuit–evasion (Wan et al., 2021): train, evaluate, record, "
-        "draw and reproduce the paper.\n\n" + "\n".join(__doc__.splitlines()[2:]),
+        "draw and reproduce the paper.\n\n" + exit_codes_help(),
         formatter_class=_Help,
     )
     parser.add_argument("--version", action="version", version=f"pursuit {__version__}")
     sub = parser.add_subparsers(
-        dest="command", required=True, parser_class=_Parser, metavar="COMMAND"
+        dest="command", required=True, parser_class=_SubParser, metavar="COMMAND"
     )
     _train_parser(sub)
     _play_parsers(sub)
@@ -774,23 +819,54 @@ def _sigterm_as_interrupt(signum: int, frame: object) -> None:
     raise KeyboardInterrupt
 
 
+#: The outputs a command creates (its argument's dest → a folder or a file), checked
+#: before its handler starts; every command names its outputs with these.
+OUTPUTS = {"out": "folder", "run_dir": "folder", "json": "file"}
+#: (command, dest) whose output is a file where :data:`OUTPUTS` says a folder.
+FILE_OUTPUTS = {("replay", "out")}
+
+
+def _outputs(args: argparse.Namespace) -> dict[str, tuple[str, Any]]:
+    """The outputs this command line names: flag → (path, "folder" | "file")."""
+    found = {}
+    for dest, kind in OUTPUTS.items():
+        path = getattr(args, dest, None)
+        if isinstance(path, str | os.PathLike):
+            if (getattr(args, "command", None), dest) in FILE_OUTPUTS:
+                kind = "file"
+            found["--" + dest.replace("_", "-")] = (os.fspath(path), kind)
+    return found
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    from pursuit.errors import Interrupted
+    from pursuit.outputs import check_output, clash_message
+
     parser = build_parser()
     args = parser.parse_args(argv)
     handler: Handler = args.handler
     warnings.formatwarning = _format_warning
+    outputs = _outputs(args)
     # SIGTERM outside training (which saves and exits 75) ends a command as Ctrl-C does:
     # cleanly, with its locks released and one line instead of a silent death.
     old_term = None
     with contextlib.suppress(ValueError):  # not the main thread
         old_term = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
     try:
+        for flag, (path, kind) in outputs.items():  # before any work starts
+            check_output(path, flag, kind)
         return int(handler(args) or 0)
     except KeyboardInterrupt:
         print("pursuit: interrupted", file=sys.stderr)
         return 130
+    except Interrupted as exc:  # a requested stop, saved: not an error
+        print(f"pursuit: {user_message(exc)}", file=sys.stderr)
+        return exit_code(exc) or EXIT_INTERNAL
     except Exception as exc:
         code = exit_code(exc)
+        clash = clash_message(exc, {f: p for f, (p, _) in outputs.items()})
+        if clash is not None:
+            code = EXIT_USAGE
         if code is None or os.environ.get("PURSUIT_DEBUG"):
             traceback.print_exc()
             if code is None:
@@ -799,7 +875,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                     file=sys.stderr,
                 )
                 return EXIT_INTERNAL
-        print(f"pursuit: error: {user_message(exc)}", file=sys.stderr)
+        print(f"pursuit: error: {clash or user_message(exc)}", file=sys.stderr)
         return code
     finally:
         if old_term is not None:

@@ -15,6 +15,40 @@ EXIT_CHECKPOINT = 3  # a checkpoint is corrupt, of a newer format, or incompatib
 EXIT_NUMERIC = 4  # training stopped on a NaN/inf; the last good checkpoint is kept
 EXIT_PARTIAL = 5  # a sweep/reproduction finished, but some runs failed (rerun to retry them)
 EXIT_INTERRUPTED = 75  # stopped by SIGINT/SIGTERM after saving: resumable with --resume
+EXIT_ABORTED = 130  # a second interrupt (exited at once), or one outside training
+
+#: Every exit code and what it means: the one source of ``pursuit --help``'s list and of the
+#: README's "Exit codes" table, whose "meaning" column says the same (tests/test_readme.py).
+EXIT_MEANINGS: tuple[tuple[int, str], ...] = (
+    (EXIT_OK, "success"),
+    (EXIT_INTERNAL, "internal error (a bug)"),
+    (
+        EXIT_USAGE,
+        "bad input: configuration, command line, actions, unplaceable geometry, not enough "
+        "memory, an output path at or under a file; a run or reproduction folder another "
+        "process is writing; --resume on a folder with no run",
+    ),
+    (
+        EXIT_CHECKPOINT,
+        "a checkpoint is corrupt, of a newer or retired format, or incompatible; or the disk "
+        "is full (a checkpoint, the metrics or a result could not be written)",
+    ),
+    (
+        EXIT_NUMERIC,
+        "training stopped on a NaN/inf; the message says where; the last good checkpoint is kept",
+    ),
+    (EXIT_PARTIAL, "a sweep or reproduction finished, but some runs failed"),
+    (
+        EXIT_INTERRUPTED,
+        "stopped by SIGINT/SIGTERM after saving a verified checkpoint (a run, a seed batch, "
+        "or every running job of a sweep or reproduction)",
+    ),
+    (
+        EXIT_ABORTED,
+        "a second SIGINT: exited at once, without saving; or SIGINT/SIGTERM outside training "
+        "(evaluating, writing reports)",
+    ),
+)
 
 
 class ConfigError(ValueError):

@@ -34,6 +34,7 @@ from pursuit.config import to_dict
 from pursuit.config.run import RunConfig, load_run
 from pursuit.env.metrics import EPISODE_COLUMNS
 from pursuit.errors import FULL_DISK_ERRNOS, CheckpointError, DiskFull, FolderBusy, UsageError
+from pursuit.outputs import check_output
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -277,8 +278,7 @@ def read_config(run_dir: Path | str) -> RunConfig:
 # --------------------------------------------------------------------------- opening
 def check_resumable(run_dir: Path, resume: bool) -> None:
     """Refuse, before anything is created, a folder that cannot hold this run's writer."""
-    if run_dir.exists() and not run_dir.is_dir():
-        raise UsageError(f"--run-dir {run_dir}: exists and is not a folder")
+    check_output(run_dir, "--run-dir")  # a file at or above it: refused, as every output
     if resume and not has_run(run_dir):
         raise UsageError(
             f"--run-dir {run_dir}: holds no pursuit run to resume (no {CONFIG}); drop "

@@ -1,0 +1,59 @@
+"""Output paths a command will create: refused before any work when they cannot be.
+
+Every command's output (``--out``, ``--json``, ``--run-dir``) is checked by the CLI before
+its handler starts (:func:`check_output`), and a ``FileExistsError`` or
+``NotADirectoryError`` met while creating one is reported the same way
+(:func:`clash_message`): "cannot write <path>: <part> is a file, not a folder", exit 2.
+Imports nothing of pursuit but its errors.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Literal
+
+from pursuit.errors import UsageError
+
+__all__ = ["blocking_part", "check_output", "clash_message"]
+
+Kind = Literal["folder", "file"]
+
+
+def blocking_part(path: str | os.PathLike[str], kind: Kind = "folder") -> str | None:
+    """Why ``path`` cannot be created as a ``kind``, or None when it can (as far as the
+    file system's shape goes: permissions are left to the write itself): ``path`` itself,
+    or the nearest of its parents that exists, is a file where a folder must be — or, for
+    a file, ``path`` is a folder."""
+    p = Path(path)
+    for part in (p, *p.parents):
+        if not os.path.lexists(part):
+            continue
+        if part == p and kind == "file":
+            return f"{part} is a folder, not a file" if part.is_dir() else None
+        return None if part.is_dir() else f"{part} is a file, not a folder"
+    return None
+
+
+def check_output(path: str | os.PathLike[str], flag: str, kind: Kind = "folder") -> None:
+    """Raise :class:`UsageError` (exit 2) naming ``flag`` when ``path`` cannot be created
+    as a ``kind`` (:func:`blocking_part`); call it before any work starts."""
+    why = blocking_part(path, kind)
+    if why is not None:
+        raise UsageError(f"{flag}: cannot write {path}: {why}")
+
+
+def clash_message(exc: BaseException, outputs: dict[str, str]) -> str | None:
+    """The one line for a ``FileExistsError``/``NotADirectoryError`` raised while creating
+    one of ``outputs`` (flag → path) or something under it; None when ``exc`` is about
+    another path (then it is not the user's input: a bug)."""
+    if not isinstance(exc, FileExistsError | NotADirectoryError) or exc.filename is None:
+        return None
+    hit = Path(os.fsdecode(exc.filename))
+    where = Path(os.path.abspath(hit))
+    for flag, out in outputs.items():
+        root = Path(os.path.abspath(out))
+        if where == root or root in where.parents:
+            why = blocking_part(hit) or f"{hit} exists and is not a folder"
+            return f"{flag}: cannot write {hit}: {why}"
+    return None

@@ -1,0 +1,137 @@
+"""The CLI's generic plumbing: outputs that cannot be created are refused before any work,
+an unknown option is reported by its subcommand (with a "did you mean"), options are never
+abbreviated, a clean stop is not an error, ``--config`` reads a pipe."""
+
+from __future__ import annotations
+
+import os
+import threading
+from pathlib import Path
+
+import pytest
+
+from pursuit.cli import main
+from pursuit.errors import Interrupted
+
+PLAY = ["--pursuers-from", "greedy", "--evaders-from", "flee"]
+QUICK = ["--episodes", "2", "--no-progress", "--out"]
+
+#: Every command that writes, with its output argument; OUT is replaced by the path.
+WRITERS = {
+    "evaluate": ["evaluate", *PLAY, "--episodes", "4", "--no-progress", "--json", "OUT/x.json"],
+    "rollout": ["rollout", "--no-progress", "--out", "OUT"],
+    "rollout-sub": ["rollout", "--no-progress", "--out", "OUT/sub"],
+    "render": ["render", "--no-animation", "--out", "OUT"],
+    "replay": ["replay", *PLAY, "--no-progress", "--out", "OUT/r.html"],
+    "reproduce": ["reproduce", "exp1", "--no-progress", "--out", "OUT"],
+    "robustness": ["robustness", "--runs", "greedy", "--side", "pursuers", *QUICK, "OUT"],
+    "crossplay": ["crossplay", "--pursuers", "greedy", "--evaders", "flee", *QUICK, "OUT"],
+    "demo": ["demo", "--baselines-only", "--out", "OUT"],
+    "train": ["train", "--preset", "smoke", "--no-progress", "--run-dir", "OUT/run"],
+}
+
+
+@pytest.mark.parametrize("name", list(WRITERS))
+def test_an_output_at_or_under_a_file_is_refused_before_any_work(
+    name: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    afile = tmp_path / "afile"
+    afile.write_text("mine\n")
+    argv = [a.replace("OUT", str(afile)) for a in WRITERS[name]]
+    assert main(argv) == 2
+    out, err = capsys.readouterr()
+    target = next(a for a in argv if a.startswith(str(afile)))
+    assert f"cannot write {target}: {afile} is a file, not a folder" in err
+    assert "Traceback" not in err and "internal error" not in err
+    assert out == ""  # refused before it evaluated, trained or printed anything
+    assert afile.read_text() == "mine\n"
+
+
+def test_a_file_output_that_is_a_folder_is_refused(tmp_path: Path, capsys) -> None:
+    argv = ["evaluate", *PLAY, "--episodes", "4", "--no-progress", "--json", str(tmp_path)]
+    assert main(argv) == 2
+    out, err = capsys.readouterr()
+    assert f"cannot write {tmp_path}: {tmp_path} is a folder, not a file" in err and out == ""
+
+
+def test_a_file_met_while_creating_an_output_is_bad_input_not_a_bug(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A file where a command creates a folder inside its output (here the reproduction's
+    runs/): named, exit 2, not "internal error"."""
+    out = tmp_path / "repro"
+    out.mkdir()
+    (out / "runs").write_text("")
+    assert main(["reproduce", "exp1", "--no-progress", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"--out: cannot write {out / 'runs'}: {out / 'runs'} is a file, not a folder" in err
+    assert "Traceback" not in err and "internal error" not in err
+
+
+# ------------------------------------------------------------------------- unknown options
+@pytest.mark.parametrize(
+    ("argv", "usage", "hint"),
+    [
+        (["train", "--preset", "smoke", "--sedes", "0-2", "--run-dir", "x"], "train", "--seeds"),
+        (["evaluate", *PLAY, "--episode", "1", "--no-progress"], "evaluate", "--episodes"),
+        (["evaluate", *PLAY, "--jsn=a.json"], "evaluate", "--json"),
+        (["config", "show", "--presett", "smoke"], "config show", "--preset"),
+        (["rollout", "--out", "x", "--zzz"], "rollout", None),
+    ],
+    ids=["misspelt", "abbreviated", "with-value", "nested", "nothing-close"],
+)
+def test_an_unknown_option_is_reported_by_its_subcommand(
+    argv: list[str], usage: str, hint: str | None, tmp_path: Path, capsys, monkeypatch
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"usage: pursuit {usage} [-h]"), err
+    assert "unrecognized arguments:" in err
+    if hint is None:
+        assert "did you mean" not in err
+    else:
+        assert f"did you mean {hint}?" in err
+    assert not any(tmp_path.iterdir())  # nothing ran
+
+
+# ------------------------------------------------------------------------- stops
+def test_a_clean_stop_is_not_printed_as_an_error(monkeypatch, capsys) -> None:
+    def stopped(args: object) -> int:
+        raise Interrupted("stopped by SIGINT at episode 3; checkpoint c verified")
+
+    monkeypatch.setattr("pursuit.cli._cmd_rollout", stopped)
+    assert main(["rollout", "--out", "unused"]) == 75
+    err = capsys.readouterr().err
+    assert err == "pursuit: stopped by SIGINT at episode 3; checkpoint c verified\n"
+
+
+# ------------------------------------------------------------------------- --config
+def test_config_reads_a_pipe(tmp_path: Path, capsys) -> None:
+    """``--config <(…)``: bash hands over /dev/fd/N, a pipe, not a regular file."""
+    fifo = tmp_path / "config.fifo"
+    os.mkfifo(fifo)
+
+    def write() -> None:
+        with open(fifo, "w") as fh:
+            fh.write("[train]\nepisodes = 7\n")
+
+    writer = threading.Thread(target=write)
+    writer.start()
+    try:
+        assert main(["config", "show", "--preset", "smoke", "--config", str(fifo)]) == 0
+    finally:
+        if writer.is_alive():  # main failed before opening it: unblock the writer
+            with open(fifo):
+                pass
+        writer.join()
+    assert "episodes = 7" in capsys.readouterr().out
+
+
+def test_config_that_is_missing_or_a_folder_is_named(tmp_path: Path, capsys) -> None:
+    assert main(["config", "show", "--config", str(tmp_path / "none.toml")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    assert main(["config", "show", "--config", str(tmp_path)]) == 2
+    assert "is a folder, not a TOML file" in capsys.readouterr().err
