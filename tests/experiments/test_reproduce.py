@@ -137,9 +137,13 @@ def test_one_overall_bar_over_training_runs_then_evaluations(tmp_path: Path, mon
         for _ in range(rep.evaluations.steps(exps, seeds)):
             tick()
 
+    def build_report(out):
+        passed["report_at"] = bar.n  # the report is the bar's last step: not done yet
+        return out / "report.md"
+
     monkeypatch.setattr(rep, "run_sweep", sweep)
     monkeypatch.setattr(rep.evaluations, "evaluate_all", evaluate_all)
-    monkeypatch.setattr("pursuit.experiments.report.build_report", lambda out: out / "report.md")
+    monkeypatch.setattr("pursuit.experiments.report.build_report", build_report)
 
     class Bar:
         total, n, disable = 5, 0, False
@@ -159,7 +163,39 @@ def test_one_overall_bar_over_training_runs_then_evaluations(tmp_path: Path, mon
     # exp3-5 over 3 cells each, every ablation and readings cell, robust and crossplay once
     evals = (3 * 3 + len(grid.cells("ablation")) + len(grid.cells("readings"))) * 2 + 2
     assert rep.evaluations.steps(rep.EXPERIMENTS, [0, 1]) == evals
-    assert bar.total == 5 + runs + evals and bar.n == runs + evals
+    # the evaluations and the report are part of the total: 100 % only once all are done
+    assert bar.total == 5 + runs + evals + 1
+    assert passed["report_at"] == runs + evals < bar.total - 5
+    assert bar.n == runs + evals + 1
+
+
+def test_a_stopped_reproduction_never_shows_unfinished_runs_as_done(
+    tmp_path: Path, monkeypatch
+) -> None:
+    """A stop reports the runs it interrupted (saved mid-way, or not started) to the bar:
+    they are not finished work, and the bar stays where training got to (it once jumped
+    to 3.0/3, 100 %, after a SIGTERM that no run had survived)."""
+    from tqdm import tqdm
+
+    from pursuit.errors import Interrupted
+    from pursuit.experiments import reproduce as rep
+    from pursuit.experiments.sweep import INTERRUPTED
+
+    def sweep(specs, runs_dir, progress=None, **kw):
+        progress({"name": specs[0].name, "status": "done"})
+        for s in specs[1:]:
+            progress({"name": s.name, "status": INTERRUPTED})
+        raise Interrupted("sweep stopped")
+
+    monkeypatch.setattr(rep, "run_sweep", sweep)
+    bar = tqdm(total=0, disable=True)
+    lines: list[str] = []
+    with pytest.raises(Interrupted):
+        reproduce(["exp1"], scale="smoke", seeds=1, out=tmp_path, progress=bar, log=lines.append)
+    assert bar.n == 1  # the one finished run, of 3 runs + the report
+    assert bar.total == 3 + 1
+    counts = [line.split("]")[0].strip() for line in lines if line.startswith("  [")]
+    assert counts == ["[1/3"] * 3, lines  # an interrupted run counts as no finished run
 
 
 def test_the_bar_counts_the_episodes_of_runs_still_training(tmp_path: Path) -> None:

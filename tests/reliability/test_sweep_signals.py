@@ -111,6 +111,11 @@ def test_a_stopped_sweep_saves_its_running_jobs_and_starts_no_more(
         assert code == EXIT_INTERRUPTED, kid.stderr()
         assert "rerun the same command to continue" in kid.stderr()
         assert "second interrupt" not in kid.stderr()  # the group's signal + the parent's ask
+        # one line on what the stop does, naming the user's signal — not one per worker,
+        # naming the SIGUSR1 the parent sends them
+        sent = "SIGINT" if how == "sigint-group" else "SIGTERM"
+        assert kid.stderr().count(f"pursuit: {sent}: the running jobs save") == 1, kid.stderr()
+        assert "SIGUSR1" not in kid.stderr() and "saving a checkpoint" not in kid.stderr()
     for name in started:
         d = root / name
         assert not (d / FAILED).exists(), (d / FAILED).read_text()
@@ -194,6 +199,19 @@ def _pool_workers(parent: int) -> list[int]:
     return found
 
 
+def _resource_tracker(parent: int) -> int:
+    """The pid of ``parent``'s multiprocessing resource tracker (started with its pool)."""
+    for d in Path("/proc").iterdir():
+        try:
+            ppid = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            cmd = (d / "cmdline").read_bytes()
+        except (OSError, ValueError, IndexError):
+            continue
+        if ppid == parent and b"resource_tracker" in cmd:
+            return int(d.name)
+    raise AssertionError(f"{parent} has no resource tracker")
+
+
 def _two_pool_workers(kid) -> list[int]:
     """Once ``kid`` has started both of its pool workers: their pids."""
     return wait_for(
@@ -229,6 +247,7 @@ def test_a_stopped_parallel_evaluation_exits_130_and_leaves_no_worker(
         env={"PYTHONFAULTHANDLER": "1"},
     )
     workers = _two_pool_workers(kid)
+    tracker = _resource_tracker(kid.pid)
     if how == "sigterm-parent":
         kid.signal(signal.SIGTERM)
     elif how == "sigint-group":
@@ -237,13 +256,37 @@ def test_a_stopped_parallel_evaluation_exits_130_and_leaves_no_worker(
         kid.signal(signal.SIGKILL)
     _exits_or_dumps(kid, 60)
     wait_for(lambda: not any(_alive(p) for p in workers), 60, "the workers to exit")
+    # multiprocessing's resource tracker outlives the parent; as it exits it reports to the
+    # same stderr what the killed workers left behind (their tqdm locks' semaphores, once)
+    wait_for(lambda: not _alive(tracker), 60, "the resource tracker to exit")
     code = kid.wait()
     if how == "sigkill-parent":
         assert code == -signal.SIGKILL
     else:
         assert code == 130, kid.stderr()
         assert "pursuit: interrupted" in kid.stderr() and "Traceback" not in kid.stderr()
+        assert "leaked" not in kid.stderr(), kid.stderr()
     assert not (tmp_path / "crossplay.csv").exists()
+
+
+def _bar_lock_kinds(_: int) -> list[str]:
+    """In a pool worker: the modules of the locks a tqdm bar (a disabled one) writes under."""
+    from tqdm.auto import tqdm
+
+    with tqdm(total=1, disable=True):
+        pass
+    return [type(lock).__module__ for lock in tqdm.get_lock().locks]
+
+
+def test_pool_workers_bars_make_no_process_shared_lock() -> None:
+    """A tqdm bar's default lock includes a multiprocessing one, a named semaphore that a
+    worker killed at a stop never releases: the resource tracker then warned "There appear
+    to be 2 leaked semaphore objects" after `crossplay --workers 2` was stopped. (The test
+    above sees it only when the workers were evaluating when stopped.)"""
+    from pursuit.experiments.parallel import ordered_map
+
+    kinds = ordered_map(_bar_lock_kinds, [0, 1], workers=2)
+    assert kinds and all(k and not any(m.startswith("multiprocessing") for m in k) for k in kinds)
 
 
 SLEEPING_MAP = """

@@ -56,9 +56,21 @@ def _watch_parent(parent: int) -> None:
     os._exit(130)
 
 
+def no_process_shared_bar_lock() -> None:
+    """In a pool worker: tqdm bars (disabled ones too) lock with a threading lock only.
+    tqdm's default also makes a multiprocessing lock, a named semaphore in the resource
+    tracker shared with the parent; a worker killed at a stop never releases it, and the
+    tracker then warns of "leaked semaphore objects" as the command exits. A worker's bars
+    print nothing, so no lock shared across processes is needed."""
+    from tqdm import std
+
+    std.TqdmDefaultWriteLock.mp_lock = None
+
+
 def _init(parent: int, threads: int) -> None:
     global _IN_WORKER
     _IN_WORKER = True
+    no_process_shared_bar_lock()
     # A terminal's Ctrl-C or a group's SIGTERM reaches the workers too: the parent alone
     # decides (it kills them), so a job never dies half-way into an error it would report.
     for sig in STOPS:

@@ -37,7 +37,7 @@ from pursuit.experiments import evaluations
 from pursuit.experiments.evaluations import EVAL_SEED
 from pursuit.experiments.grid import SCALES, training_specs
 from pursuit.experiments.parallel import check_workers
-from pursuit.experiments.sweep import Backend, run_sweep
+from pursuit.experiments.sweep import INTERRUPTED, Backend, run_sweep
 from pursuit.training.runs import DONE, FolderLock
 
 __all__ = ["EVAL_SEED", "EXPERIMENTS", "TRAINS_FOR", "expand", "reproduce", "trained_for"]
@@ -74,6 +74,7 @@ def trained_for(exps: list[str]) -> list[str]:
 
 #: The most seeds of one cell a reproduction trains as one batch (``--batch-seeds``).
 MAX_BATCH = 10
+REPORT_STEPS = 1  # the bar's part for writing report.md, its tables and figures
 
 
 def expand(exps: list[str]) -> list[str]:
@@ -128,7 +129,7 @@ def reproduce(
     without ``--no-train`` trains them and brings every evaluation up to date.
 
     ``progress``: one overall bar with an ETA over the training runs, then the evaluations
-    (True), none (False), or a tqdm bar to add these steps to (the demo's). ``log``: where
+    and the report (True), none (False), or a tqdm bar to add these steps to (the demo's). ``log``: where
     the one-line messages go (default: printed above the bar). Returns
     {"report": path, "failed": [run names]}.
     """
@@ -183,7 +184,10 @@ def _reproduce(
     seed_list = _record_request(out, exps, scale, seeds, __version__)
     specs = training_specs(trained_for(exps), scale, seed_list, device)
     size = batch if batch is not None else auto_batch(len(seed_list), specs[0].run)
-    steps = (len(specs) if train else 0) + evaluations.steps(exps, seed_list)
+    # Every part of the call is on the bar: the training runs, the evaluations and the
+    # report (its tables, figures and bootstrap intervals take a while): it reaches 100 %
+    # only once the report is written.
+    steps = (len(specs) if train else 0) + evaluations.steps(exps, seed_list) + REPORT_STEPS
     if isinstance(progress, bool):
         bar = tqdm(total=steps, desc="reproduce", unit="step", disable=not progress)
     else:
@@ -201,7 +205,10 @@ def _reproduce(
                 f"backend) into {out / 'runs'}"
             )
             failed = _train(specs, out, backend, workers, address, size, bar, say)
-            say(f"training finished in {time.perf_counter() - start:.0f} s; evaluating")
+            say(
+                f"training finished in {time.perf_counter() - start:.0f} s; evaluating and "
+                "writing the report"
+            )
         else:
             done = sum((out / "runs" / s.name / DONE).is_file() for s in specs)
             say(
@@ -214,13 +221,15 @@ def _reproduce(
             out, exps, seed_list, scale, say, tick=lambda: bar.update(1), workers=workers
         )
         _record_time(out, exps, time.perf_counter() - start, time.perf_counter() - t_eval, train)
+        report = build_report(out)
+        bar.update(REPORT_STEPS)
     except (Interrupted, KeyboardInterrupt):  # saved and resumable: the call still counts
         _record_time(out, exps, time.perf_counter() - start, None, train)
         raise
     finally:
         if bar is not progress:
             bar.close()
-    return {"report": build_report(out), "failed": failed}
+    return {"report": report, "failed": failed}
 
 
 def _train(
@@ -238,7 +247,9 @@ def _train(
     runs = RunsProgress(specs, out / "runs", bar)
 
     def tick(res: dict[str, Any]) -> None:
-        n = runs.finished(res["name"])
+        # A run a stop interrupted (saved mid-way, or never started) is not finished: the
+        # bar keeps what it trained, never counts it done.
+        n = runs.count() if res["status"] == INTERRUPTED else runs.finished(res["name"])
         say(
             f"  [{n}/{len(specs)}] {res['name']}: {res['status']}"
             + (f" — {res['error']}" if res.get("error") else "")
@@ -292,6 +303,11 @@ class RunsProgress:
         )
         self.bar.n = round(self.base + len(self.done) + part, 2)
         self.bar.refresh()
+
+    def count(self) -> int:
+        """How many runs are finished."""
+        with self.lock:
+            return len(self.done)
 
     def finished(self, name: str) -> int:
         """Count run ``name`` as finished; how many are."""

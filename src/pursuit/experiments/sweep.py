@@ -117,7 +117,12 @@ def _watch_parent(parent: int) -> None:
 
 
 def _worker_init(parent: int) -> None:
+    from pursuit.experiments.parallel import no_process_shared_bar_lock
+    from pursuit.training.train import StopFlag
+
     _Worker.parent = parent
+    StopFlag.quiet = True  # the parent tells the user what a stop does, once
+    no_process_shared_bar_lock()  # nothing leaked if a second interrupt kills the worker
     for sig in (signal.SIGINT, signal.SIGTERM, STOP_SIGNAL):
         signal.signal(sig, _ask_stop)
     threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
@@ -419,8 +424,8 @@ class _PoolStopper(SignalScope):
             os._exit(130)
         self.signum = signum
         print(
-            f"\npursuit: {signal.Signals(signum).name}: asking the running jobs to save and "
-            "stop; no new runs start (interrupt again to stop at once)",
+            f"\npursuit: {signal.Signals(signum).name}: the running jobs save a checkpoint, "
+            "then stop; no new runs start (interrupt again to stop at once)",
             file=sys.stderr,
         )
         for pid in self._pids():

@@ -97,6 +97,10 @@ class StopFlag(SignalScope):
     signals = (signal.SIGINT, signal.SIGTERM, signal.SIGUSR1)
     count_arrivals = True  # two Ctrl-C inside one long C call (a save) are still two
     requested: int | None = None  # a stop asked of this process before training began
+    # A sweep's pool worker: its parent says, once and naming the user's signal, that the
+    # running jobs save and stop; each worker saying it too (naming the SIGUSR1 its parent
+    # sends, a signal the user never sent) only repeats it.
+    quiet = False
 
     def __init__(self) -> None:
         self.signum: int | None = StopFlag.requested
@@ -119,6 +123,8 @@ class StopFlag(SignalScope):
         if self.signum is not None:
             return  # already stopping
         self.signum = signum
+        if self.quiet:
+            return
         print(
             f"\npursuit: {signal.Signals(signum).name}: saving a checkpoint, then stopping "
             "(interrupt again to exit at once)",
