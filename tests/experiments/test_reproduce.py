@@ -132,9 +132,14 @@ def test_one_overall_bar_over_training_runs_then_evaluations(tmp_path: Path, mon
 
     passed = {}
 
-    def evaluate_all(out, exps, seeds, scale, log, tick=None, workers=None):
+    def evaluate_all(out, exps, seeds, scale, log, tick=None, workers=None, part=None):
         passed["workers"] = workers  # the robustness/cross-play processes: reproduce's own
-        for _ in range(rep.evaluations.steps(exps, seeds)):
+        for k in range(rep.evaluations.steps(exps, seeds)):
+            if k == 0:  # a long step (robustness) reports its progress as it goes
+                n0 = bar.n
+                part(0.25)
+                part(1.0)  # all its evaluations done, but the step has not ended yet
+                passed["within"] = (bar.n - n0, bar.n < n0 + 1)
             tick()
 
     def build_report(out):
@@ -167,6 +172,7 @@ def test_one_overall_bar_over_training_runs_then_evaluations(tmp_path: Path, mon
     assert bar.total == 5 + runs + evals + 1
     assert passed["report_at"] == runs + evals < bar.total - 5
     assert bar.n == runs + evals + 1
+    assert passed["within"] == (pytest.approx(0.999), True)  # moved, never a whole step early
 
 
 def test_a_stopped_reproduction_never_shows_unfinished_runs_as_done(

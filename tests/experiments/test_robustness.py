@@ -236,6 +236,30 @@ def test_scripted_victims_skip_the_attacks_with_a_note() -> None:
     assert any("attack_sample" in n and "greedy" in n for n in notes)
 
 
+@pytest.mark.parametrize("workers", [1, 2])
+def test_progress_is_reported_per_evaluation_up_to_all(workers: int) -> None:
+    """``on_progress`` (a reproduction's bar) hears the fraction done after every
+    evaluation, rising to 1 — robustness and cross-play alike."""
+    from pursuit.experiments.crossplay import evaluate_crossplay
+
+    cfg = load_robustness({"families": ["obs_noise"], "obs_noise": [0.2, 0.5]})
+    seen: list[float] = []
+    evaluate_robustness(
+        ["greedy", "random"],
+        "pursuers",
+        "flee",
+        2,
+        config=cfg,
+        on_progress=seen.append,
+        workers=workers,
+    )
+    jobs = 2 * 3  # two victims × (clean, two noise levels)
+    assert seen == pytest.approx([k / jobs for k in range(1, jobs + 1)])
+    seen.clear()
+    evaluate_crossplay(["greedy"], ["flee", "still"], 2, on_progress=seen.append)
+    assert seen == [0.5, 1.0]
+
+
 def test_perturbation_moves_the_numbers(trained_runs) -> None:
     """Not a no-op: strong noise changes what a trained policy achieves."""
     run = str(trained_runs["maddpg_s0"])

@@ -13,7 +13,7 @@ pure functions of those rows, so ``pursuit report`` rebuilds them without playin
 
 from __future__ import annotations
 
-from collections.abc import Collection, Mapping, Sequence
+from collections.abc import Callable, Collection, Mapping, Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -67,6 +67,7 @@ def evaluate_crossplay(
     workers: int = 1,
     only: Collection[tuple[str, str]] | None = None,
     checkpoint: str = "newest",
+    on_progress: Callable[[float], None] | None = None,
 ) -> pd.DataFrame:
     """One row per (pursuer, evader) pair (:data:`COLUMNS`): rates over ``episodes`` paired
     episodes, ``lo``/``hi`` the success rate's Wilson 95 % interval over episodes.
@@ -76,7 +77,8 @@ def evaluate_crossplay(
     ``only``: evaluate just these (pursuer, evader) pairs of names as given (the rows are
     those of the whole table: every pair seeds itself).
     ``checkpoint``: "newest" refuses a run whose newest checkpoint is damaged; "auto" loads
-    its newest intact one (:func:`pursuit.load_policy`).
+    its newest intact one (:func:`pursuit.load_policy`). ``on_progress``: called with the
+    fraction of the pairs done, as each finishes.
     """
     from tqdm.auto import tqdm
 
@@ -91,10 +93,15 @@ def evaluate_crossplay(
     pairs = [(p, e) for p in ps for e in es if only is None or (p.name, e.name) in only]
     bar = tqdm(total=len(pairs) * episodes, unit="ep", disable=not progress, desc="crossplay")
 
+    count = [0]
+
     def finished(job: _Pair) -> None:
         names = f"{Path(job.pursuers.name).name} vs {Path(job.evaders.name).name}"
         bar.set_postfix_str(names, refresh=False)
         bar.update(episodes)
+        count[0] += 1
+        if on_progress is not None:
+            on_progress(count[0] / len(pairs))
 
     work = [_Pair(p, e, cfg, episodes, seed) for p, e in pairs]
     recs = ordered_map(_pair, work, workers, done=finished)

@@ -76,9 +76,14 @@ def evaluate_all(
     log: Callable[[str], None] = print,
     tick: Callable[[], None] | None = None,
     workers: int | None = None,
+    part: Callable[[float], None] | None = None,
 ) -> None:
     """Every evaluation the requested experiments need (nothing trains here); the robustness
-    and cross-play suites on ``workers`` processes (default: the number of cores)."""
+    and cross-play suites on ``workers`` processes (default: the number of cores).
+
+    Progress: ``tick()`` once per step of :func:`steps` as it ends; within the robustness
+    and the cross-play step (each one step, and long), ``part(f)`` with the fraction f of
+    that step done so far."""
     episodes = SCALE_SPECS[scale].eval_episodes
     ticker = tick or (lambda: None)
     if "exp3" in exps:
@@ -89,10 +94,11 @@ def evaluate_all(
             for _cell, run_dir in _each(out, cells(PAIRED[x]), seeds, ticker):
                 _paired(out / "eval" / x, run_dir, episodes, log)
     if "robust" in exps:
-        robust(out, seeds, episodes, with_ablation="ablation" in exps, log=log, workers=workers)
+        ab = "ablation" in exps
+        robust(out, seeds, episodes, with_ablation=ab, log=log, workers=workers, part=part)
         ticker()
     if "crossplay" in exps:
-        crossplay(out, seeds, episodes, log, workers)
+        crossplay(out, seeds, episodes, log, workers, part=part)
         ticker()
 
 
@@ -179,11 +185,13 @@ def robust(
     with_ablation: bool = False,
     log: Callable[[str], None] = print,
     workers: int | None = None,
+    part: Callable[[float], None] | None = None,
 ) -> None:
     """The default robustness suite (every family) on each side's runs, against their own
     trained opponents. A run already in the side's CSV, with the same evaluations and not
     retrained since, keeps its rows: only new or retrained runs are evaluated (each
-    evaluation seeds itself, so the rows are those of a whole new suite)."""
+    evaluation seeds itself, so the rows are those of a whole new suite). ``part(f)``: the
+    fraction f of the suite done (each side half of it), as each evaluation finishes."""
     import pandas as pd
 
     from pursuit.experiments.robustness import (
@@ -197,7 +205,8 @@ def robust(
 
     suite = tasks(RobustnessConfig(), FAMILIES)
     folder = out / "eval" / "robust"
-    for side, runs in robust_runs(out, seeds, with_ablation).items():
+    sides = robust_runs(out, seeds, with_ablation)
+    for i, (side, runs) in enumerate(sides.items()):
         target = folder / f"{side}.csv"
         if not runs:
             continue
@@ -218,6 +227,7 @@ def robust(
                 seed=EVAL_SEED,
                 log=log,
                 workers=pool_size(workers, len(todo) * len(suite) * episodes),
+                on_progress=None if part is None else _share(part, i, len(sides)),
             )
             fresh = _in_folder(fresh[fresh["family"] != "attack_worst"], out, ["run", "opponent"])
             got |= {str(k): g for k, g in fresh.groupby("run", sort=False)}
@@ -324,16 +334,23 @@ def _same_runs(target: Path, runs: Sequence[Path]) -> bool:
     return _held(target, "run", out) == {relative_name(str(r), out) for r in runs}
 
 
+def _share(part: Callable[[float], None], i: int, n: int) -> Callable[[float], None]:
+    """``part`` seen by the i-th of n equal shares of a step: f of the share is (i + f) / n."""
+    return lambda f: part((i + f) / n)
+
+
 def crossplay(
     out: Path,
     seeds: Sequence[int],
     episodes: int,
     log: Callable[[str], None] = print,
     workers: int | None = None,
+    part: Callable[[float], None] | None = None,
 ) -> None:
     """Every exp1 pursuer policy and scripted player against every exp2 evader policy and
     scripted player. A pair the CSV already holds, at the same episodes and computed after
-    both players' runs finished, keeps its row: only new pairs are evaluated."""
+    both players' runs finished, keeps its row: only new pairs are evaluated. ``part(f)``:
+    the fraction f of the new pairs done, as each finishes."""
     import pandas as pd
 
     from pursuit.experiments.crossplay import (
@@ -365,7 +382,13 @@ def crossplay(
     if todo:
         n = pool_size(workers, len(todo) * episodes)
         df = evaluate_crossplay(
-            players_p, players_e, episodes=episodes, seed=EVAL_SEED, workers=n, only=todo
+            players_p,
+            players_e,
+            episodes=episodes,
+            seed=EVAL_SEED,
+            workers=n,
+            only=todo,
+            on_progress=part,
         )
         df = _in_folder(df, out, ["pursuers", "evaders"])
         got |= {(r.pursuers, r.evaders): r for r in df.itertuples(index=False)}

@@ -226,8 +226,9 @@ def _reproduce(
                 "finished; evaluating those"
             )
         t_eval = time.perf_counter()
+        stage = _Stage(bar)
         evaluations.evaluate_all(
-            out, exps, seed_list, scale, say, tick=lambda: bar.update(1), workers=workers
+            out, exps, seed_list, scale, say, tick=stage.tick, workers=workers, part=stage.part
         )
         _record_time(out, exps, time.perf_counter() - start, time.perf_counter() - t_eval, train)
         report = build_report(out)
@@ -239,6 +240,27 @@ def _reproduce(
         if bar is not progress:
             bar.close()
     return {"report": report, "failed": failed}
+
+
+class _Stage:
+    """The bar's evaluation part: ``tick()`` a whole step; ``part(f)`` moves the bar to the
+    fraction f of the step under way (the robustness and cross-play steps are long), so the
+    bar never stands still while they run and never counts a step before it ends."""
+
+    def __init__(self, bar: Any) -> None:
+        self.bar = bar
+        self.base: float | None = None  # the bar's count when the step under way began
+
+    def part(self, f: float) -> None:
+        if self.base is None:
+            self.base = float(self.bar.n)
+        self.bar.n = round(self.base + min(max(f, 0.0), 0.999), 3)
+        self.bar.refresh()
+
+    def tick(self) -> None:
+        if self.base is not None:
+            self.bar.n, self.base = self.base, None
+        self.bar.update(1)
 
 
 def _train(

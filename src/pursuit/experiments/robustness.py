@@ -16,7 +16,7 @@ as ``robustness.csv``); the table and figure are pure functions of those rows
 from __future__ import annotations
 
 import types
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Literal, NamedTuple, get_args
@@ -225,6 +225,7 @@ def evaluate_robustness(
     log: Any = print,
     workers: int = 1,
     checkpoint: str = "newest",
+    on_progress: Callable[[float], None] | None = None,
 ) -> pd.DataFrame:
     """Rows of ``robustness.csv`` (:data:`COLUMNS`): one per run × family × level, plus each
     run's clean evaluation and its worst attack per ε (family ``attack_worst``).
@@ -234,7 +235,8 @@ def evaluate_robustness(
     ``workers``: processes evaluating at once (:func:`pursuit.experiments.parallel.ordered_map`;
     the rows are the same for any number).
     ``checkpoint``: "newest" refuses a run whose newest checkpoint is damaged; "auto" loads
-    its newest intact one (:func:`pursuit.load_policy`).
+    its newest intact one (:func:`pursuit.load_policy`). ``on_progress``: called with the
+    fraction of the evaluations done, as each finishes.
     """
     from tqdm.auto import tqdm
 
@@ -258,11 +260,15 @@ def evaluate_robustness(
             log(f"robustness: {', '.join(skipped)} skipped for {v.name}: no networks to attack")
         jobs += [(v, o, t) for t in tasks(cfg, fams)]
     bar = tqdm(total=len(jobs) * episodes, unit="ep", disable=not progress, desc="robustness")
+    count = [0]
 
     def finished(job: _Job) -> None:
         t = job.task
         bar.set_postfix_str(f"{Path(job.victim.name).name} {t[0]} {t[1]} {t[2]:g}", refresh=False)
         bar.update(episodes)
+        count[0] += 1
+        if on_progress is not None:
+            on_progress(count[0] / len(jobs))
 
     own = str(opponent) == "own"
     work = [_Job(v, o, own, base, t, cfg, episodes, seed) for v, o, t in jobs]
