@@ -116,7 +116,7 @@ def test_config_reads_a_pipe(tmp_path: Path, capsys) -> None:
 
     def write() -> None:
         with open(fifo, "w") as fh:
-            fh.write("[train]\nepisodes = 7\n")
+            fh.write("[train]\nepisodes = 60\n")
 
     writer = threading.Thread(target=write)
     writer.start()
@@ -127,7 +127,7 @@ def test_config_reads_a_pipe(tmp_path: Path, capsys) -> None:
             with open(fifo):
                 pass
         writer.join()
-    assert "episodes = 7" in capsys.readouterr().out
+    assert "episodes = 60" in capsys.readouterr().out
 
 
 def test_config_that_is_missing_or_a_folder_is_named(tmp_path: Path, capsys) -> None:

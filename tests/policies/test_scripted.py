@@ -135,17 +135,22 @@ def test_oracle_fleeing_beats_standing_still() -> None:
 
 
 def test_the_evaluation_bar_moves_every_step(monkeypatch) -> None:
-    """All episodes of a batch end together at T; the bar still advances step by step."""
+    """All episodes of a batch end together at T; the bar counts whole episodes, and the
+    step the batch is at shows beside it, so the bar still moves step by step."""
     import tqdm.auto
 
     from pursuit.policies.evaluate import play
 
     updates: list[float] = []
+    steps: list[str] = []
 
     class Bar:
         def __init__(self, *a, **kw) -> None: ...
         def update(self, n: float) -> None:
             updates.append(n)
+
+        def set_postfix_str(self, text: str, **kw) -> None:
+            steps.append(text)
 
         def close(self) -> None: ...
 
@@ -153,5 +158,5 @@ def test_the_evaluation_bar_moves_every_step(monkeypatch) -> None:
     cfg = load_scenario("paper", max_steps=10)
     pol = make_scripted("still", "pursuer", cfg), make_scripted("still", "evader", cfg)
     play(*pol, cfg, episodes=6, seed=0, chunk=4, progress=True)
-    assert len(updates) >= 20 and sum(updates) == pytest.approx(6)
-    assert max(updates) < 1  # never a jump of whole batches
+    assert sum(updates) == 6 and all(float(u).is_integer() for u in updates)
+    assert len(steps) >= 18 and steps[:2] == ["step 1/10", "step 2/10"]  # both batches
