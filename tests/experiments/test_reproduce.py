@@ -153,8 +153,13 @@ def test_one_overall_bar_over_training_runs_then_evaluations(tmp_path: Path, mon
     class Bar:
         total, n, disable = 5, 0, False
 
-        def update(self, k: int) -> None:
+        def __init__(self) -> None:
+            self.parts: list[float] = []
+
+        def update(self, k: float) -> None:  # tqdm's rate and ETA follow update() alone
             self.n += k
+            if k != int(k):
+                self.parts.append(k)
 
         def refresh(self) -> None: ...
 
@@ -173,6 +178,7 @@ def test_one_overall_bar_over_training_runs_then_evaluations(tmp_path: Path, mon
     assert passed["report_at"] == runs + evals < bar.total - 5
     assert bar.n == runs + evals + 1
     assert passed["within"] == (pytest.approx(0.999), True)  # moved, never a whole step early
+    assert bar.parts[:2] == pytest.approx([0.25, 0.749])  # by update(), so the ETA follows
 
 
 def test_a_stopped_reproduction_never_shows_unfinished_runs_as_done(

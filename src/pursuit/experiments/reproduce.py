@@ -251,16 +251,17 @@ class _Stage:
         self.bar = bar
         self.base: float | None = None  # the bar's count when the step under way began
 
+    # Moved by update(), not by setting n, so that tqdm's rate and ETA follow the motion.
     def part(self, f: float) -> None:
         if self.base is None:
             self.base = float(self.bar.n)
-        self.bar.n = round(self.base + min(max(f, 0.0), 0.999), 3)
-        self.bar.refresh()
+        to = round(self.base + min(max(f, 0.0), 0.999), 3)
+        if to > self.bar.n:
+            self.bar.update(to - self.bar.n)
 
     def tick(self) -> None:
-        if self.base is not None:
-            self.bar.n, self.base = self.base, None
-        self.bar.update(1)
+        base, self.base = self.base, None
+        self.bar.update(1 if base is None else base + 1 - self.bar.n)
 
 
 def _train(
