@@ -23,7 +23,6 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from pursuit.config import ScenarioConfig
-from pursuit.errors import UsageError
 from pursuit.experiments import paper
 from pursuit.experiments.parallel import check_workers, ordered_map
 from pursuit.experiments.players import (
@@ -36,6 +35,7 @@ from pursuit.experiments.players import (
     summary,
 )
 from pursuit.experiments.stats import fmt_ci, mean_intervals
+from pursuit.policies.evaluate import check_episodes
 
 #: Columns of ``crossplay.csv``, in file order.
 COLUMNS = (
@@ -82,8 +82,7 @@ def evaluate_crossplay(
     """
     from tqdm.auto import tqdm
 
-    if not isinstance(episodes, int) or episodes < 1:
-        raise UsageError(f"--episodes: {episodes!r} out of range; allowed [1, inf)")
+    check_episodes(episodes, name="--episodes")
     check_workers(workers)
     ps = contenders(pursuers, "pursuer", "--pursuers", checkpoint)
     es = contenders(evaders, "evader", "--evaders", checkpoint)

@@ -21,7 +21,7 @@ from pursuit.config import ScenarioConfig, load_scenario, to_dict
 from pursuit.config.run import SCRIPTED
 from pursuit.errors import CheckpointError, UsageError
 from pursuit.policies.scripted import make_scripted
-from pursuit.training.runs import flatten, read_config
+from pursuit.training.runs import RESUMABLE_CHANGES, config_diff, read_config
 
 #: Per-evaluation summary columns (means over episodes), in file order.
 METRICS = (
@@ -46,7 +46,7 @@ class Contender:
     scenario: ScenarioConfig | None  # the run's training scenario
     policy: Any = field(default=None, repr=False)  # pursuit.policies.policy.Policy, lazily
     checkpoint: str = "newest"  # which checkpoint loads: load_policy's ``checkpoint``
-    trained: dict[str, Any] | None = field(default=None, repr=False)  # run config, flattened
+    trained: dict[str, Any] | None = field(default=None, repr=False)  # the run's config
 
     def __getstate__(self) -> dict[str, Any]:
         """Pickled (for a pool worker) without the loaded policy, which reloads there."""
@@ -127,7 +127,7 @@ def contender(spec: str | Path, team: str, flag: str, checkpoint: str = "newest"
         run.train.seed,
         run.scenario,
         checkpoint=checkpoint,
-        trained=flatten(to_dict(run)),
+        trained=to_dict(run),
     )
 
 
@@ -150,8 +150,8 @@ def common_scenario(
     different scenarios are a UsageError naming two of them and the fields that differ."""
     runs = [c for c in players if c.scenario is not None]
     for c in runs[1:]:
-        a, b = flatten(to_dict(runs[0].scenario)), flatten(to_dict(c.scenario))
-        diff = {k: (a.get(k), b.get(k)) for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)}
+        assert runs[0].scenario is not None and c.scenario is not None
+        diff = config_diff(to_dict(runs[0].scenario), to_dict(c.scenario))
         if diff:
             fields = ", ".join(f"{k}: {x} vs {y}" for k, (x, y) in diff.items())
             raise UsageError(
@@ -164,18 +164,9 @@ def common_scenario(
     return load_scenario(scenario, **dict(overrides or {}))
 
 
-#: Run-config fields in which the runs of one group may differ besides the seed: they change
-#: how fast or how often a run is saved and logged, not what it learns.
-NOT_THE_EXPERIMENT = frozenset(
-    {
-        "train.seed",
-        "train.device",
-        "train.threads",
-        "train.log_every",
-        "train.checkpoint_every",
-        "train.keep_checkpoints",
-    }
-)
+#: Run-config fields in which the runs of one group may differ besides the seed: those a
+#: resume may change, but the episode count (how fast, how often saved and logged).
+NOT_THE_EXPERIMENT = (RESUMABLE_CHANGES - {"train.episodes"}) | {"train.seed"}
 
 
 def check_seeds(players: Sequence[Contender], flag: str) -> None:
@@ -197,12 +188,8 @@ def check_seeds(players: Sequence[Contender], flag: str) -> None:
             )
         seen[key] = c.name
         lead = first.setdefault(c.algorithm, c)
-        a, b = lead.trained or {}, c.trained or {}
-        diff = {
-            k: (a.get(k), b.get(k))
-            for k in sorted(set(a) | set(b))
-            if k not in NOT_THE_EXPERIMENT and a.get(k) != b.get(k)
-        }
+        diff = config_diff(lead.trained or {}, c.trained or {})
+        diff = {k: v for k, v in diff.items() if k not in NOT_THE_EXPERIMENT}
         if diff:
             shown = list(diff.items())
             fields = ", ".join(f"{k}: {x} vs {y}" for k, (x, y) in shown[:4])

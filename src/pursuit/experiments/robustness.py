@@ -38,6 +38,7 @@ from pursuit.experiments.players import (
     one_torch_thread,
     summary,
 )
+from pursuit.policies.evaluate import check_episodes
 from pursuit.policies.perturb import ATTACKS, PGD_KINDS, Perturbation, WhiteBox, generators
 
 Family = Literal[
@@ -243,8 +244,7 @@ def evaluate_robustness(
     cfg = config if config is not None else RobustnessConfig()
     if side not in SIDES:
         raise UsageError(f"--side: {side!r} is not one of pursuers, evaders")
-    if not isinstance(episodes, int) or episodes < 1:
-        raise UsageError(f"--episodes: {episodes!r} out of range; allowed [1, inf)")
+    check_episodes(episodes, name="--episodes")
     check_workers(workers)
     team = SIDES[side]
     other = "evader" if team == "pursuer" else "pursuer"
