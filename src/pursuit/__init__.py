@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
+from pursuit import blas as blas  # first: asks MKL for its strict mode before any product
 from pursuit.config import ConfigError, ScenarioConfig, load_scenario
 from pursuit.env.core import StepOut
 from pursuit.env.vector import VecEnv, make_vec_env

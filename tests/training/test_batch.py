@@ -244,3 +244,18 @@ def test_identity_holds_with_two_threads_and_a_larger_minibatch(tmp_path: Path) 
     train_batch(run, members, progress=False)
     for s, d in members:
         assert _fingerprint(d) == alone[s], s
+
+
+def test_a_batch_says_when_mkl_is_not_strict(tmp_path: Path, monkeypatch, capsys) -> None:
+    """Without MKL's strict mode (a product ran before pursuit was imported, or the user
+    chose another MKL_CBWR) members can differ from their seeds alone at > 1 thread: said."""
+    from pursuit import blas
+
+    run = _run("maddpg", "maddpg", threads=2, episodes=20)
+    monkeypatch.setattr(blas, "strict", lambda: False)
+    train_batch(run, [(s, tmp_path / f"m{s}") for s in SEEDS[:2]], progress=False)
+    err = capsys.readouterr().err
+    assert "MKL is not in its strict mode" in err and "MKL_CBWR=AUTO,STRICT" in err
+    monkeypatch.setattr(blas, "strict", lambda: True)
+    train_batch(run, [(s, tmp_path / f"n{s}") for s in SEEDS[:2]], progress=False)
+    assert "strict mode" not in capsys.readouterr().err

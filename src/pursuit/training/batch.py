@@ -23,8 +23,10 @@ reaches its episode count saves, writes ``DONE`` and leaves the batch's bookkeep
 from __future__ import annotations
 
 import json
+import os
 import re
 import signal
+import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
@@ -34,7 +36,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from pursuit import memory
+from pursuit import blas, memory
 from pursuit.algos.stack import MemberStack
 from pursuit.config import TEAMS
 from pursuit.config.run import RunConfig
@@ -293,6 +295,16 @@ class BatchTrainer:
         t_cfg = self.run.train
         start, cpu0 = time.perf_counter(), time.process_time()
         _say_note(self.run, min(m.trainer.c.episodes for m in self.members))
+        if blas.strict() is False and torch.get_num_threads() > 1:
+            print(
+                f"pursuit: note: MKL is not in its strict mode ({blas.VARIABLE}="
+                f"{os.environ.get(blas.VARIABLE, '')!r}, or a product ran before pursuit was "
+                f"imported): at {torch.get_num_threads()} threads a member may differ in the "
+                f"last bit from its seed trained alone; set {blas.VARIABLE}={blas.MODE} or "
+                "train.threads = 1 for exact members (pursuit.blas)",
+                file=sys.stderr,
+                flush=True,
+            )
         for m in self.members:
             m.speed = _Speed(m.trainer.c, start)
             m.tb = _TensorBoard(m.trainer.paths.tb, m.trainer.c.episodes)
