@@ -16,7 +16,8 @@ agents at once.
 from __future__ import annotations
 
 import copy
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -27,12 +28,12 @@ from pursuit.algos.autograd import AutogradRound
 from pursuit.algos.capabilities import choose_round
 from pursuit.algos.fused import FusedRound
 from pursuit.algos.networks import BatchedMLP, NetSpec, clip_grads_, soft_update_
-from pursuit.algos.perturbations import perturbation_eps, state_attack
+from pursuit.algos.perturbations import member_randn, perturbation_eps, state_attack
 from pursuit.algos.rounds import GroupRound, RoundInputs
 from pursuit.algos.variants import VARIANTS, AlgoSpec
-from pursuit.algos.views import critic_input, critic_input_dim, with_own
+from pursuit.algos.views import critic_input_dim, joint_input, local_input, with_own
 from pursuit.config import TEAMS, ScenarioConfig
-from pursuit.config.run import RunConfig
+from pursuit.config.run import LearnerConfig, RunConfig
 from pursuit.errors import NumericalError
 from pursuit.seeding import learner_seeds
 
@@ -142,6 +143,87 @@ def _step(opt: Any, params: list[torch.Tensor], grads: list[torch.Tensor]) -> No
         opt.step_with(params, grads)
     else:
         adam_steps([(opt, params, grads)])
+
+
+@dataclass(frozen=True)
+class ActingTeam:
+    """What training-time acting reads of one learned team, over K members: its variant,
+    its agents' global indices ``idx`` (n,), and its actor and target critic as functions of
+    (K·n, M, ·) inputs, member-major (member k's agents are rows k·n … (k+1)·n − 1)."""
+
+    spec: AlgoSpec
+    idx: torch.Tensor
+    actor: Callable[[torch.Tensor], torch.Tensor]  # → (K·n, M, 2) actions
+    critic_target: Callable[[torch.Tensor], torch.Tensor]  # → (K·n, M, 1)
+
+
+def _candidate_q(
+    team: ActingTeam, s_team: torch.Tensor, x: torch.Tensor, clean: torch.Tensor
+) -> Callable[[torch.Tensor, int], torch.Tensor]:
+    """Algorithm 1's scoring for K members' copies of a team: ``q_fn(cand_act (K·n, C, E, 2),
+    C)`` → the target critics' Q (K·n, C, E) of each member's true joint observation with
+    agent i's action replaced by its candidate's and every other action at its clean value.
+    s_team (K, E, n, D), x (K, E, Dx) and clean (K, E, N, 2) as :func:`explore_actions`."""
+    k, e, n = s_team.shape[0], s_team.shape[1], s_team.shape[2]
+    idx = team.idx.repeat(k)
+
+    def q_fn(cand_act: torch.Tensor, c: int) -> torch.Tensor:
+        A = clean.repeat(1, c, 1, 1).unsqueeze(1).expand(-1, n, -1, -1, -1)
+        A = with_own(A.reshape(k * n, c * e, -1, 2), cand_act.reshape(k * n, c * e, 2), idx)
+        if team.spec.view == "joint":  # every critic reads its member's whole x
+            xs = x.repeat(1, c, 1).unsqueeze(1).expand(-1, n, -1, -1)
+            inp = joint_input(xs.reshape(k * n, c * e, -1), A)
+        else:  # (C·E, K·n, D): each critic its own observation
+            own = s_team.repeat(1, c, 1, 1).transpose(0, 1).reshape(c * e, k * n, -1)
+            inp = local_input(own, A, idx)
+        return team.critic_target(inp).reshape(k * n, c, e)
+
+    return q_fn
+
+
+def explore_actions(
+    lc: LearnerConfig,
+    teams: Mapping[str, ActingTeam],
+    clean: torch.Tensor,
+    s: Mapping[str, torch.Tensor],
+    attack_gens: Sequence[torch.Generator],
+    noise_gens: Sequence[torch.Generator],
+) -> torch.Tensor:
+    """Training-time actions (K, E, N, 2) of K members at once, from their clean actions
+    ``clean`` (K, E, N, 2) at the scaled observations ``s`` {team: (K, E, n, D)}: each learned
+    team's acting perturbation (Algorithm 1's lowest-Q' candidate, scored with every other
+    agent's action at its clean value, or one noisy copy of the observation;
+    σ_s = ``lc.attack_std``, 0 leaves observations as they are), then Gaussian exploration
+    noise, clipped to [-1, 1].
+
+    Member k draws from its own ``attack_gens[k]`` and ``noise_gens[k]``, in the order and
+    shapes of a single learner (K = 1), and every other operation is per row, so each member
+    acts exactly as it would alone — one batched pass for all of them.
+    """
+    k, e = clean.shape[0], clean.shape[1]
+    n_p = s["pursuer"].shape[2]
+    acts = {"pursuer": clean[:, :, :n_p], "evader": clean[:, :, n_p:]}
+    x = torch.cat([s["pursuer"].flatten(2), s["evader"].flatten(2)], dim=2)  # (K, E, Dx)
+    for t, team in teams.items():
+        if lc.attack_std <= 0 or team.spec.acting not in ("state_attack", "obs_noise"):
+            continue
+        n, d = s[t].shape[2], s[t].shape[3]
+        obs = s[t].transpose(1, 2).reshape(k * n, e, d)  # (K·n, E, D)
+        if team.spec.acting == "state_attack":
+            q_fn = _candidate_q(team, s[t], x, clean)
+            _, chosen = state_attack(
+                team.actor, q_fn, obs, lc.attack_candidates, lc.attack_std, attack_gens
+            )
+        else:
+            noise = member_randn((k * e, n, d), attack_gens, clean.device).view(k, e, n, d)
+            noisy = (s[t] + lc.attack_std * noise).transpose(1, 2).reshape(k * n, e, d)
+            chosen = team.actor(noisy)
+        acts[t] = chosen.view(k, n, e, 2).transpose(1, 2)
+    for t in teams:
+        shape = acts[t].shape
+        noise = member_randn((k * shape[1], *shape[2:]), noise_gens, clean.device).view(shape)
+        acts[t] = (acts[t] + lc.exploration_std * noise).clamp(-1.0, 1.0)
+    return torch.cat([acts["pursuer"], acts["evader"]], dim=2)
 
 
 class TeamLearner(nn.Module):
@@ -300,47 +382,20 @@ class Learner:
 
     def explore(self, clean: torch.Tensor, s: dict[str, torch.Tensor]) -> torch.Tensor:
         """Training-time actions (E, N, 2) from the clean ones ``clean`` (E, N, 2) at the scaled
-        observations ``s`` {team: (E, n, D)}: the variant's acting perturbation (the state
-        attack, or one noisy copy), then Gaussian exploration noise, clipped to [-1, 1]."""
-        lc = self.run.learner
-        n_p = self.n["pursuer"]
-        acts = {"pursuer": clean[:, :n_p], "evader": clean[:, n_p:]}
-        x = torch.cat([s["pursuer"].flatten(1), s["evader"].flatten(1)], dim=1)
-        for t, team in self.teams.items():
-            if team.spec.acting == "state_attack" and lc.attack_std > 0:
-                acts[t] = self._attacked_actions(team, s[t], x, clean)
-            elif team.spec.acting == "obs_noise" and lc.attack_std > 0:
-                noise = torch.randn(s[t].shape, generator=self.attack_gen, device=self.device)
-                noisy = s[t] + lc.attack_std * noise
-                acts[t] = team.actor(noisy.transpose(0, 1)).transpose(0, 1)
-        for t in self.teams:
-            noise = torch.randn(acts[t].shape, generator=self.noise_gen, device=self.device)
-            acts[t] = (acts[t] + lc.exploration_std * noise).clamp(-1.0, 1.0)
-        return torch.cat([acts["pursuer"], acts["evader"]], dim=1)
-
-    def _attacked_actions(
-        self, team: TeamLearner, s_team: torch.Tensor, x: torch.Tensor, clean: torch.Tensor
-    ) -> torch.Tensor:
-        """Algorithm 1 for a team: (E, n, 2) actions of the lowest-Q' observation candidates,
-        each scored with every other agent's action at its clean value."""
-        lc = self.run.learner
-        n, e = s_team.shape[1], s_team.shape[0]
-
-        def q_fn(cand_act: torch.Tensor, c: int) -> torch.Tensor:
-            A = clean.repeat(c, 1, 1).unsqueeze(0).expand(n, -1, -1, -1)
-            A = with_own(A, cand_act.reshape(n, c * e, 2), team.idx)
-            inp = critic_input(team.spec.view, s_team.repeat(c, 1, 1), x.repeat(c, 1), A, team.idx)
-            return team.critic_target(inp).reshape(n, c, e)
-
-        _, chosen = state_attack(
-            team.actor,
-            q_fn,
-            s_team.transpose(0, 1),
-            lc.attack_candidates,
-            lc.attack_std,
-            self.attack_gen,
+        observations ``s`` {team: (E, n, D)}: :func:`explore_actions` for this one learner."""
+        teams = {
+            t: ActingTeam(team.spec, team.idx, team.actor, team.critic_target)
+            for t, team in self.teams.items()
+        }
+        out = explore_actions(
+            self.run.learner,
+            teams,
+            clean.unsqueeze(0),
+            {t: v.unsqueeze(0) for t, v in s.items()},
+            [self.attack_gen],
+            [self.noise_gen],
         )
-        return chosen.transpose(0, 1)
+        return out[0]
 
     # ------------------------------------------------------------------ learning
     def round_inputs(self, batch: dict[str, np.ndarray]) -> RoundInputs:

@@ -5,7 +5,7 @@ Both are plain functions of networks and tensors; MADDPG plus these two is A2-MA
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Literal
 
 import torch
@@ -59,13 +59,28 @@ def adversarial_actions(
     return adversarial_step(a.detach(), g, eps[:, None, :])
 
 
+def member_randn(
+    shape: tuple[int, ...],
+    generator: torch.Generator | Sequence[torch.Generator] | None,
+    device: torch.device | str | None = None,
+) -> torch.Tensor:
+    """N(0, 1) draws of ``shape`` from one generator, or — given K generators — K equal
+    blocks along the first axis, block k drawn from generator k exactly as a draw of the
+    block's shape from it alone would be (how the members of a seed batch stay their seeds)."""
+    if generator is None or isinstance(generator, torch.Generator):
+        return torch.randn(shape, generator=generator, device=device)
+    gens = list(generator)
+    block = (shape[0] // len(gens), *shape[1:])
+    return torch.cat([torch.randn(block, generator=g, device=device) for g in gens])
+
+
 def state_attack(
     actor: Callable[[torch.Tensor], torch.Tensor],
     q_fn: Callable[[torch.Tensor, int], torch.Tensor],
     obs: torch.Tensor,
     num_candidates: int,
     sigma: float,
-    generator: torch.Generator | None,
+    generator: torch.Generator | Sequence[torch.Generator] | None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Algorithm 1 for every agent of a team at once.
 
@@ -75,9 +90,11 @@ def state_attack(
     true joint observation with agent k's action replaced by its candidate action and all
     other actions at their unattacked values. Returns (chosen observation (n, E, D),
     its action μ(chosen) (n, E, 2)): the lowest-Q candidate, the true one on ties.
+    With K generators the n rows are K members' teams, each member's noise drawn from its
+    own generator (:func:`member_randn`).
     """
     n, e, d = obs.shape
-    noise = torch.randn((n, num_candidates, e, d), generator=generator, device=obs.device)
+    noise = member_randn((n, num_candidates, e, d), generator, obs.device)
     cand = torch.cat([obs.unsqueeze(1), obs.unsqueeze(1) + sigma * noise.to(obs.dtype)], dim=1)
     c = cand.shape[1]
     acts = actor(cand.reshape(n, c * e, d)).reshape(n, c, e, -1)

@@ -24,9 +24,11 @@ from torch import nn
 from pursuit.algos.learner import (
     NETS,
     ROUNDS,
+    ActingTeam,
     Learner,
     _adam,
     adam_steps,
+    explore_actions,
     round_inputs,
     update_groups,
 )
@@ -113,6 +115,29 @@ class MemberStack:
             )
             for k0 in range(0, self.k, size)
         ]
+        self.acting = self._acting_teams()
+
+    def _acting_teams(self) -> dict[str, ActingTeam]:
+        """Each learned team's actor and target critic over every member's rows of it (the
+        stack's tensors, read at each call), for :func:`explore_actions`."""
+        lead = self.members[0]
+        by_team = {t: self._acting_team(g, t) for g in self.groups for t in g.teams}
+        return {t: by_team[t] for t in lead.teams}  # the learner's team order
+
+    def _acting_team(self, g: GroupRound, t: str) -> ActingTeam:
+        k, sl = self.k, g.team_rows[t]
+
+        def rows(ts: list[torch.Tensor]) -> list[torch.Tensor]:
+            return [p.view(k, g.group_size, *p.shape[1:])[:, sl].flatten(0, 1) for p in ts]
+
+        def actor(x: torch.Tensor) -> torch.Tensor:
+            return torch.tanh(g.actor_spec.apply(rows(g.actor), x))
+
+        def critic_target(x: torch.Tensor) -> torch.Tensor:
+            return g.critic_spec.apply(rows(g.critic_target), x)
+
+        team = self.members[0].teams[t]
+        return ActingTeam(team.spec, team.idx, actor, critic_target)
 
     def _chunk(self, sg: GroupRound, k0: int, k1: int) -> GroupRound:
         """Members k0 … k1 − 1 of the stacked group ``sg``, as a group of their own (views)."""
@@ -220,12 +245,14 @@ class MemberStack:
                 ]
                 acts[t] = torch.as_tensor(np.stack(per), dtype=torch.float32, device=self.device)
         out = torch.cat([acts["pursuer"], acts["evader"]], dim=2)  # (K, E, N, 2)
-        if explore:
-            out = torch.stack(
-                [
-                    m.explore(out[i], {t: s[t][i * e : (i + 1) * e] for t in TEAMS})
-                    for i, m in enumerate(self.members)
-                ]
+        if explore:  # one batched pass; each member draws from its own generators
+            out = explore_actions(
+                self.run.learner,
+                self.acting,
+                out,
+                {t: s[t].view(k, e, lead.n[t], -1) for t in TEAMS},
+                [m.attack_gen for m in self.members],
+                [m.noise_gen for m in self.members],
             )
         return out.reshape(k * e, -1, 2).cpu().numpy()
 
