@@ -12,6 +12,14 @@ A paper-scale run is S = 50,000 vec steps and U = 25,000 rounds, so
 ``T = S · t_collect + U · t_round`` (checkpoints and TensorBoard excluded; a full run measured
 with ``pursuit train`` checks the estimate). The per-seed cost of a batch is T_batch / K; the
 ratio printed is T_single / (T_batch / K), medians of interleaved repetitions.
+
+**Matmul floor.** Every matrix product of one round (``torch.mm``/``bmm``/``baddbmm`` and their
+in-place forms, recorded at the ATen level by :class:`MatmulRecorder` with their shapes and
+strides) is then timed *on its own*, repeated on the same inputs (warm caches, no other op in
+between): the sum, ``t_mm``, is what the round's arithmetic costs at this machine's BLAS speed
+for these shapes, with every other op free. ``floor_s_per_seed = (S · t_collect + U · t_mm) / K``
+is then a lower bound on the per-seed cost any implementation of the same round (same FLOPs,
+fp32, this BLAS) can reach, collection included as measured.
 """
 
 from __future__ import annotations
@@ -24,6 +32,77 @@ from typing import Any
 import numpy as np
 
 S_VEC, U_ROUNDS = 50_000, 25_000
+
+
+class MatmulRecorder:
+    """A dispatch mode recording every matrix product run under it: ``calls`` holds, per
+    product, the ATen op, each argument (a tensor as (shape, stride, dtype), anything else as
+    is) and the keyword arguments; ``ops`` counts every ATen op seen."""
+
+    def __init__(self) -> None:
+        import torch
+        from torch.utils._python_dispatch import TorchDispatchMode
+
+        aten = torch.ops.aten
+        products = {
+            aten.mm.default, aten.addmm.default, aten.addmm_.default,
+            aten.bmm.default, aten.baddbmm.default, aten.baddbmm_.default,
+        }  # fmt: skip
+        rec = self
+
+        class _Mode(TorchDispatchMode):
+            def __torch_dispatch__(self, func: Any, types: Any, args: Any = (), kwargs: Any = None) -> Any:  # fmt: skip  # noqa: E501
+                kwargs = kwargs or {}
+                rec.ops += 1
+                if func in products:
+                    spec = [
+                        (tuple(a.shape), a.stride(), a.dtype) if isinstance(a, torch.Tensor) else a
+                        for a in args
+                    ]
+                    rec.calls.append((func, spec, dict(kwargs)))
+                return func(*args, **kwargs)
+
+        self.calls: list[tuple[Any, list[Any], dict[str, Any]]] = []
+        self.ops = 0
+        self.mode = _Mode()
+
+    def __enter__(self) -> MatmulRecorder:
+        self.mode.__enter__()
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.mode.__exit__(*exc)
+
+    @staticmethod
+    def flops(call: tuple[Any, list[Any], dict[str, Any]]) -> int:
+        """2 · m · k · n (times the batch of matrices) of one recorded product."""
+        _, spec, _ = call
+        shapes = [a[0] for a in spec if isinstance(a, tuple)]
+        a, b = shapes[-2:]  # (…, m, k) x (…, k, n); addmm/baddbmm lead with the added term
+        batch = a[0] if len(a) == 3 else 1
+        return 2 * batch * a[-2] * a[-1] * b[-1]
+
+    def time_alone(self, reps: int = 30) -> float:
+        """Seconds the recorded products take, each timed on its own: the median of ``reps``
+        back-to-back runs on one set of random inputs of the recorded shapes and strides,
+        summed over the products."""
+        import torch
+
+        total = 0.0
+        for func, spec, kw in self.calls:
+            args = [
+                torch.empty_strided(a[0], a[1], dtype=a[2]).normal_() if isinstance(a, tuple) else a
+                for a in spec
+            ]
+            for _ in range(3):
+                func(*args, **kw)
+            ts = []
+            for _ in range(reps):
+                t0 = time.perf_counter()
+                func(*args, **kw)
+                ts.append(time.perf_counter() - t0)
+            total += float(np.median(ts))
+        return total
 
 
 def _run(pursuers: str, threads: int, seed: int = 0, **train: Any) -> Any:
@@ -74,6 +153,12 @@ class Contender:
         self.update(n)
         return (time.perf_counter() - t0) / n
 
+    def matmuls(self) -> MatmulRecorder:
+        """The matrix products of one update round (sampling included, as ``round`` times it)."""
+        with MatmulRecorder() as rec:
+            self.update(1)
+        return rec
+
     def close(self) -> None:
         self._close()
 
@@ -90,7 +175,9 @@ def measure(
     """Per pursuer algorithm: medians of t_collect and t_round, single vs batches of ``k``
     (one per entry of ``chunks``: members per update round, ``None`` = the default),
     interleaved in an order reversed every repetition; the paper-scale estimates and the
-    per-seed ratio single / batch for each chunking."""
+    per-seed ratio single / batch for each chunking; per contender its round's matmul floor
+    (``<name>_matmul_s`` per round, ``<name>_gflop`` per round and ``<name>_floor_s_per_seed``;
+    see the module docstring)."""
     import torch
 
     torch.set_flush_denormal(True)
@@ -115,9 +202,20 @@ def measure(
                     rows.setdefault(f"{name}_s_per_seed", []).append(v)
                     if name != "single":
                         rows.setdefault(f"ratio_{name}", []).append(per_seed["single"] / v)
+            floors: dict[str, float] = {}
+            for name, c in cs.items():
+                rec = c.matmuls()
+                floors[f"{name}_matmul_s"] = rec.time_alone()
+                floors[f"{name}_gflop"] = sum(map(rec.flops, rec.calls)) / 1e9
             for c in cs.values():
                 c.close()
             med: dict[str, Any] = {key: float(np.median(v)) for key, v in rows.items()}
+            for name, c in cs.items():
+                med.update({key: v for key, v in floors.items() if key.startswith(f"{name}_")})
+                t_mm = floors[f"{name}_matmul_s"]
+                med[f"{name}_floor_s_per_seed"] = (
+                    S_VEC * med[f"{name}_collect"] + U_ROUNDS * t_mm
+                ) / c.k
             for key, v in rows.items():
                 if key.startswith("ratio_"):
                     med[f"{key}_spread"] = (float(min(v)), float(max(v)))
@@ -146,5 +244,6 @@ if __name__ == "__main__":
                 name = key.removeprefix("ratio_")
                 print(
                     f"{p}: single {r['single_s_per_seed']:.0f} s/seed, {name} K={a.k} "
-                    f"{r[f'{name}_s_per_seed']:.0f} s/seed, ratio {r[key]:.2f}"
+                    f"{r[f'{name}_s_per_seed']:.0f} s/seed, ratio {r[key]:.2f}; "
+                    f"matmul floor {r[f'{name}_floor_s_per_seed']:.0f} s/seed"
                 )

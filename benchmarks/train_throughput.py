@@ -52,6 +52,9 @@ gamma 0.95, tau 0.01, gradient-norm clip 0.5):
    number of members per update round (``pursuit.algos.stack.CPU_CHUNK`` on a CPU) and with
    all K in one round. ``ratio_seed_batch_K<K>_over_single[_a2maddpg]`` = single-seed
    wall-clock per seed over batched wall-clock per seed (> 1: the batch is cheaper per seed).
+   Each estimate comes with its *matmul floor*: the same formula with the round replaced by the
+   time of its matrix products, each timed on its own with warm caches — a lower bound for any
+   implementation of the round at this machine's fp32 BLAS speed (``_seed_batch.py``).
 
 Fairness rules:
 
@@ -937,6 +940,11 @@ def main(argv: list[str] | None = None) -> int:
                     f"paper-scale run per seed, {p_name} pursuers: {label} (estimate)",
                     "s",
                     [r[f"{key}_s_per_seed"]],
+                )
+                S[f"seed_{p_name}_{key}_floor"] = Series(
+                    "  its matmul floor (the round's products alone, every other op free)",
+                    "s",
+                    [r[f"{key}_floor_s_per_seed"]],
                 )
         phase_s["seed batches"] = clock() - t_phase
 
