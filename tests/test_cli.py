@@ -107,8 +107,14 @@ def test_render_draws_players_or_a_recorded_trajectory(tmp_path: Path, capsys) -
         assert sorted(p.name for p in out.iterdir()) == names
         printed = capsys.readouterr().out
         assert all(str(out / n) in printed for n in names), printed
-    assert main(["render", "--trajectory", traj, "--seed", "1", "--out", str(tmp_path)]) == 2
-    assert "drop --seed" in capsys.readouterr().err
+    # what would be ignored is refused: how the recorded episode was played is fixed
+    for extra, says in (
+        (["--seed", "1"], "drop --seed"),
+        (["--checkpoint", "auto"], "drop --checkpoint"),
+        (["--pursuers", "greedy", "--episode", "2"], "drop --pursuers-from, --episode"),
+    ):
+        assert main(["render", "--trajectory", traj, *extra, "--out", str(tmp_path)]) == 2
+        assert says in capsys.readouterr().err
 
 
 @pytest.mark.slow

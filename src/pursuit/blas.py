@@ -35,7 +35,7 @@ def strict() -> bool | None:
     """Whether torch's MKL computes in strict mode: None where torch has no MKL (or it
     cannot be asked), else True or False. Asking starts MKL (with the mode it then reads)."""
     torch = sys.modules.get("torch")
-    if torch is None or not torch.backends.mkl.is_available():
+    if torch is None or torch.__file__ is None or not torch.backends.mkl.is_available():
         return None
     try:
         lib = ctypes.CDLL(os.path.join(os.path.dirname(torch.__file__), "lib", "libtorch_cpu.so"))

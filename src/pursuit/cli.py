@@ -360,26 +360,32 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
     return 0
 
 
+#: Flags that choose how episodes are played; a recorded --trajectory was played already.
+PLAYING_FLAGS = (
+    "--pursuers-from",
+    "--evaders-from",
+    "--checkpoint",
+    "--scenario",
+    "--set",
+    "--seed",
+)
+
+
+def _refuse_beside_trajectory(args: argparse.Namespace, flags: Sequence[str]) -> None:
+    """--trajectory shows recorded episodes as they were: a UsageError naming any of
+    ``flags`` given with it (they would be ignored)."""
+    given = [f for f in flags if f in getattr(args, "given", ())]
+    if given:
+        raise UsageError(
+            f"--trajectory shows recorded episodes as they were played; drop {', '.join(given)}"
+        )
+
+
 def _cmd_render(args: argparse.Namespace) -> int:
     from pursuit.policies.render import render_players, render_trajectory
 
     if args.trajectory is not None:
-        given = [
-            flag
-            for flag, v in (
-                ("--pursuers-from", args.pursuers_from),
-                ("--evaders-from", args.evaders_from),
-                ("--scenario", args.scenario),
-                ("--set", args.set or None),
-                ("--seed", args.seed),
-                ("--episode", args.episode),
-            )
-            if v is not None
-        ]
-        if given:
-            raise UsageError(
-                f"--trajectory draws a recorded episode as it was; drop {', '.join(given)}"
-            )
+        _refuse_beside_trajectory(args, (*PLAYING_FLAGS, "--episode"))
         render_trajectory(args.trajectory, Path(args.out), animate=not args.no_animation)
         return 0
     render_players(
@@ -457,6 +463,8 @@ def _cmd_report(args: argparse.Namespace) -> int:
 def _cmd_replay(args: argparse.Namespace) -> int:
     from pursuit.policies.replay import MAX_EPISODES, replay_players
 
+    if args.trajectory:
+        _refuse_beside_trajectory(args, (*PLAYING_FLAGS, "--episodes"))
     _check_episodes(args, MAX_EPISODES)
     replay_players(
         args.pursuers_from,
@@ -929,12 +937,29 @@ def _outputs(args: argparse.Namespace) -> dict[str, tuple[str, Any]]:
     return found
 
 
+def _given_flags(parser: argparse.ArgumentParser, argv: Sequence[str]) -> frozenset[str]:
+    """The flags typed, each by its first name (``--pursuers`` → ``--pursuers-from``), for
+    commands that refuse flags they would ignore (abbreviations are off: a flag is typed
+    whole)."""
+    typed = {t.split("=", 1)[0] for t in argv if t.startswith("--")}
+    names: set[str] = set()
+    parsers = [parser]
+    while parsers:
+        for action in parsers.pop()._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                parsers += list(action.choices.values())
+            elif typed & set(action.option_strings):
+                names.add(action.option_strings[0])
+    return frozenset(names)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     from pursuit.errors import Interrupted
     from pursuit.outputs import check_output, clash_message
 
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.given = _given_flags(parser, sys.argv[1:] if argv is None else argv)
     handler: Handler = args.handler
     warnings.formatwarning = _format_warning
     outputs = _outputs(args)

@@ -223,6 +223,26 @@ def test_toml_file_errors_name_the_key_path(tmp_path):
         load_scenario(g)
 
 
+def test_a_scenario_file_needs_no_toml_suffix(tmp_path):
+    """A path is a file whatever its name: bash's ``--scenario <(…)`` is ``/dev/fd/63``."""
+    import os
+    import threading
+
+    plain = tmp_path / "scenario"
+    plain.write_text("obstacle_speed = 0.05\n")
+    assert load_scenario(str(plain)).obstacle_speed == 0.05
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    writer = threading.Thread(target=lambda: fifo.write_text("obstacle_speed = 0.07\n"))
+    writer.start()
+    assert load_scenario(str(fifo)).obstacle_speed == 0.07
+    writer.join()
+    with pytest.raises(ConfigError, match="'configs/nothere' does not exist"):
+        load_scenario("configs/nothere")
+    with pytest.raises(ConfigError, match="unknown preset 'papr'"):
+        load_scenario("papr")  # a bare name is still a preset
+
+
 def test_missing_toml_file(tmp_path):
     with pytest.raises(ConfigError, match="does not exist"):
         load_scenario(tmp_path / "missing.toml")

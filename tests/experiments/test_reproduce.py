@@ -429,3 +429,20 @@ def test_a_stopped_call_is_recorded_and_hand_written_keys_are_kept(
     meta = json.loads(meta_path.read_text())
     assert meta["note"] == "by hand" and len(meta["sessions"]) == 3
     assert "stopped" not in meta["sessions"][-1]
+
+
+def test_an_evaluation_that_cannot_load_its_run_leaves_no_folder(tmp_path: Path) -> None:
+    """A run marked finished whose policy cannot load (here: no config.toml) fails the step
+    with the loader's error, and the evaluation's output folder is not made first."""
+    from pursuit.errors import UsageError
+    from pursuit.experiments import evaluations
+
+    run_dir = tmp_path / "runs" / "maddpg-vs-maddpg-s0"
+    run_dir.mkdir(parents=True)
+    (run_dir / "DONE").write_text("")
+    cell = grid.Cell("maddpg", "maddpg")
+    with pytest.raises(UsageError, match="not a pursuit run folder"):
+        evaluations._paired(tmp_path / "eval" / "exp1", run_dir, 4, print)
+    with pytest.raises(UsageError, match="not a pursuit run folder"):
+        evaluations._exp3(tmp_path, cell, run_dir, print)
+    assert not (tmp_path / "eval").exists()

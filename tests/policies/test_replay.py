@@ -187,7 +187,9 @@ def test_cli_records_and_reads_trajectories(
     "args, needle",
     [
         (["--trajectory", "missing.npz"], "no such file"),
-        (["--trajectory", "a.npz", "--pursuers-from", "greedy"], "or --pursuers-from"),
+        (["--trajectory", "a.npz", "--pursuers", "greedy"], "drop --pursuers-from"),
+        (["--trajectory", "a.npz", "--seed", "3", "--episodes", "2"], "drop --seed, --episodes"),
+        (["--trajectory", "a.npz", "--checkpoint", "auto"], "drop --checkpoint"),
         (["--pursuers-from", "greedy", "--evaders-from", "fle"], "did you mean 'flee'"),
         (["--pursuers-from", "greedy", "--evaders-from", "flee", "--episodes", "0"], "[1, 1000]"),
         (["--pursuers-from", "greedy", "--evaders-from", "flee", "--out", "x.png"], ".html"),

@@ -20,6 +20,7 @@ from pursuit.config.schema import (
     _deep_merge,
     build,
     check_bound,
+    names_a_file,
     read_preset,
     read_toml,
     replace,
@@ -196,7 +197,7 @@ def load_scenario(
         return replace(scenario, overrides) if overrides else scenario
     if isinstance(scenario, Mapping):
         data = dict(scenario)
-    elif isinstance(scenario, Path) or str(scenario).endswith(".toml"):
+    elif names_a_file(scenario):
         raw = read_toml(scenario)
         data = raw.get("scenario", raw)
     else:

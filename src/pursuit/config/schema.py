@@ -243,6 +243,15 @@ def read_preset(name: str, folder: str = "presets", key: str = "scenario") -> di
     return tomllib.loads(text.read_text())
 
 
+def names_a_file(value: object) -> bool:
+    """A scenario (or config) given as a file rather than a preset name: a Path, a name ending
+    in ``.toml``, or anything with a folder in it (``configs/x``, bash's ``<(…)`` =
+    ``/dev/fd/63``). Preset names never hold a slash."""
+    if isinstance(value, Path):
+        return True
+    return isinstance(value, str) and (value.endswith(".toml") or "/" in value or os.sep in value)
+
+
 def read_toml(path: str | Path) -> dict[str, Any]:
     """Parse a TOML file, turning syntax errors into a ConfigError naming the file."""
     p = Path(path)

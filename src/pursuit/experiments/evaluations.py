@@ -121,8 +121,8 @@ def _exp3(out: Path, cell: Cell, run_dir: Path, log: Callable[[str], None]) -> N
     target = out / "eval" / "exp3" / f"{run_dir.name}.npz"
     if not stale(target, [run_dir]):
         return
+    policy = load_policy(run_dir)  # first: a run that cannot load leaves no folder behind
     target.parent.mkdir(parents=True, exist_ok=True)
-    policy = load_policy(run_dir)
     traj = rollout("exp3", policy.team("pursuer"), policy.team("evader"), seed=EVAL_SEED)
     traj.save(target)
     target.with_suffix(".json").write_text(
@@ -143,8 +143,8 @@ def _paired(folder: Path, run_dir: Path, episodes: int, log: Callable[[str], Non
     target = folder / f"{run_dir.name}.csv"
     if not stale(target, [run_dir]):
         return
+    policy = load_policy(run_dir)  # first: a run that cannot load leaves no folder behind
     folder.mkdir(parents=True, exist_ok=True)
-    policy = load_policy(run_dir)
     with one_torch_thread():
         rows = play(
             policy.team("pursuer"), policy.team("evader"), policy.scenario, episodes, EVAL_SEED

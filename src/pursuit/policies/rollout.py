@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from pursuit.config import ScenarioConfig, load_scenario, to_dict
+from pursuit.config.schema import names_a_file
 from pursuit.env import sensors
 from pursuit.env.metrics import episode_metrics, episode_record, partial_metrics
 from pursuit.env.params import make_params
@@ -135,7 +136,7 @@ def sensor_readings(
 # --------------------------------------------------------------------------- rollout
 def _label(scenario: Any) -> str:
     """A short name for titles: the preset's name, the TOML file's stem, else "custom"."""
-    if isinstance(scenario, Path) or (isinstance(scenario, str) and scenario.endswith(".toml")):
+    if names_a_file(scenario):
         return Path(scenario).stem
     return scenario if isinstance(scenario, str) else "custom"
 
