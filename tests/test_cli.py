@@ -117,6 +117,35 @@ def test_render_draws_players_or_a_recorded_trajectory(tmp_path: Path, capsys) -
         assert says in capsys.readouterr().err
 
 
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["evaluate", "--pursuers", "greedy", "--evaders", "flee", "--episodes", "2"],
+        ["rollout"],
+        ["render"],
+        ["replay"],
+        ["crossplay", "--pursuers", "greedy", "--evaders", "flee", "--episodes", "2"],
+    ],
+    ids=lambda a: a[0],
+)
+@pytest.mark.parametrize(("flag", "value"), [("--seed", "-1"), ("--seed", "1.5")])
+def test_a_seed_that_is_no_seed_exits_2_naming_the_flag(argv, flag, value, tmp_path, capsys):
+    """Negative seeds once reached NumPy and came back as an internal error (exit 1)."""
+    with pytest.raises(SystemExit) as info:  # argparse's own refusal
+        main([*argv, flag, value, "--out", str(tmp_path / "o")])
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert f"argument {flag}: " in err and "internal error" not in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_negative_episode_exits_2(tmp_path, capsys) -> None:
+    with pytest.raises(SystemExit) as info:
+        main(["render", "--episode", "-2", "--out", str(tmp_path / "o")])
+    assert info.value.code == 2
+    assert "argument --episode: -2 out of range; allowed [0, " in capsys.readouterr().err
+
+
 @pytest.mark.slow
 def test_full_demo(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """`make demo`'s job: the smoke reproduction (all experiments) plus the baselines."""

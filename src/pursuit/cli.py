@@ -145,6 +145,20 @@ def _add_checkpoint(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _seed_arg(text: str) -> int:
+    """An argparse type: a seed (or episode index), an integer in [0, 2⁶³ − 1]; argparse
+    names the flag in the error (exit 2)."""
+    from pursuit.seeding import MAX_SEED
+
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if not 0 <= value <= MAX_SEED:
+        raise argparse.ArgumentTypeError(f"{value} out of range; allowed [0, {MAX_SEED}]")
+    return value
+
+
 def _check_episodes(args: argparse.Namespace, most: float = float("inf")) -> None:
     """--episodes within the Python API's bounds, named as the flag."""
     from pursuit.policies.evaluate import check_episodes
@@ -496,7 +510,7 @@ def _add_replay_parser(sub: Any) -> None:
         "--trajectory", nargs="+", metavar="NPZ", help="recorded trajectory.npz files instead"
     )
     _add_scenario(p, None)
-    p.add_argument("--seed", type=int, default=0, help="evaluation seed of the starts")
+    p.add_argument("--seed", type=_seed_arg, default=0, help="evaluation seed of the starts")
     p.add_argument("--episodes", type=int, default=1, help="episodes 0 … N-1 to record")
     p.add_argument("--out", default="replay.html", help="the page to write")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -574,7 +588,7 @@ def _add_robustness_parsers(sub: Any) -> None:
         help="own (each run's other team), a run folder or a scripted policy",
     )
     p.add_argument("--episodes", type=int, default=1000, help="paired episodes per level")
-    p.add_argument("--seed", type=int, default=2021, help="evaluation seed of the starts")
+    p.add_argument("--seed", type=_seed_arg, default=2021, help="evaluation seed of the starts")
     p.add_argument(
         "--families",
         help="comma-separated: obs_noise, ray_noise, ray_dropout, action_noise, attack_sample, "
@@ -611,7 +625,7 @@ def _add_robustness_parsers(sub: Any) -> None:
             help="run folders or scripted names (greedy, flee, still, random)",
         )
     p.add_argument("--episodes", type=int, default=1000, help="paired episodes per pair")
-    p.add_argument("--seed", type=int, default=2021, help="evaluation seed of the starts")
+    p.add_argument("--seed", type=_seed_arg, default=2021, help="evaluation seed of the starts")
     p.add_argument("--scenario", help="scenario preset or TOML (default: the runs' own)")
     p.add_argument(
         "--set",
@@ -737,7 +751,9 @@ def _play_parsers(sub: Any) -> None:
     _add_checkpoint(p)
     _add_scenario(p, None)
     p.add_argument("--episodes", type=int, default=1000, help="evaluation episodes")
-    p.add_argument("--seed", type=int, default=0, help="evaluation seed: which starts are played")
+    p.add_argument(
+        "--seed", type=_seed_arg, default=0, help="evaluation seed: which starts are played"
+    )
     p.add_argument("--json", metavar="FILE", help="also write the summary as JSON here")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(handler=_cmd_evaluate)
@@ -753,7 +769,7 @@ def _play_parsers(sub: Any) -> None:
     _add_checkpoint(p)
     _add_scenario(p, None)
     p.add_argument("--episodes", type=int, default=1, help="episodes to record")
-    p.add_argument("--seed", type=int, default=0, help="seed of the starts (as evaluate's)")
+    p.add_argument("--seed", type=_seed_arg, default=0, help="seed of the starts (as evaluate's)")
     p.add_argument("--out", default="rollout-output", help="output folder")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(handler=_cmd_rollout)
@@ -774,8 +790,8 @@ def _play_parsers(sub: Any) -> None:
         metavar="FILE",
         help="draw this recorded trajectory-K.npz instead of playing",
     )
-    p.add_argument("--seed", type=int, help="seed of the start, as evaluate's (default: 0)")
-    p.add_argument("--episode", type=int, help="which episode of that seed (default: 0)")
+    p.add_argument("--seed", type=_seed_arg, help="seed of the start, as evaluate's (default: 0)")
+    p.add_argument("--episode", type=_seed_arg, help="which episode of that seed (default: 0)")
     p.add_argument("--out", default="render-output", help="output folder")
     p.add_argument("--no-animation", action="store_true", help="PNG only, no GIF")
     p.set_defaults(handler=_cmd_render)
@@ -849,7 +865,7 @@ def _experiment_parsers(sub: Any) -> None:
         "the whole pipeline at smoke scale in a few minutes; prints where its outputs went",
     )
     p.add_argument("--out", default="demo-output", help="output folder")
-    p.add_argument("--seed", type=int, default=0, help="seed of the scripted baselines")
+    p.add_argument("--seed", type=_seed_arg, default=0, help="seed of the scripted baselines")
     p.add_argument("--seeds", type=int, default=2, help="training seeds of the reproduction")
     p.add_argument("--baselines-only", action="store_true", help="skip the smoke reproduction")
     p.set_defaults(handler=_cmd_demo)

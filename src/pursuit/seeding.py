@@ -17,8 +17,24 @@ streams exactly as the single run of that seed does.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+
+from pursuit.errors import UsageError
+
+#: Seeds are integers in [0, MAX_SEED] (a 63-bit range, as ``train.seed``).
+MAX_SEED = 2**63 - 1
+
+
+def check_seed(value: Any, name: str = "seed") -> int:
+    """``value`` as a seed: a Python or NumPy integer (not a bool) in [0, :data:`MAX_SEED`],
+    returned as an int; anything else is a UsageError naming ``name``, the value and the
+    range (a float is not truncated, a string not parsed)."""
+    ok = isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+    if not ok or not 0 <= int(value) <= MAX_SEED:
+        raise UsageError(f"{name}: {value!r} is not an integer in [0, {MAX_SEED}]")
+    return int(value)
 
 
 def seed63(ss: np.random.SeedSequence) -> int:
@@ -36,7 +52,7 @@ class RunSeeds:
 
 
 def run_seeds(seed: int) -> RunSeeds:
-    env_ss, buf_ss, learn_ss = np.random.SeedSequence(int(seed)).spawn(3)
+    env_ss, buf_ss, learn_ss = np.random.SeedSequence(check_seed(seed)).spawn(3)
     return RunSeeds(seed63(env_ss), buf_ss, seed63(learn_ss))
 
 
@@ -51,11 +67,11 @@ class LearnerSeeds:
 
 
 def learner_seeds(seed: int) -> LearnerSeeds:
-    init_ss, noise_ss, scripted_ss, attack_ss = np.random.SeedSequence(int(seed)).spawn(4)
+    init_ss, noise_ss, scripted_ss, attack_ss = np.random.SeedSequence(check_seed(seed)).spawn(4)
     return LearnerSeeds(seed63(init_ss), seed63(noise_ss), scripted_ss, seed63(attack_ss))
 
 
 def eval_rng(seed: int) -> np.random.Generator:
     """The generator the scripted players of one evaluation share (``random`` draws from it,
     pursuers before evaders each step): a fresh one per evaluation reproduces it exactly."""
-    return np.random.default_rng(np.random.SeedSequence(int(seed)).spawn(1)[0])
+    return np.random.default_rng(np.random.SeedSequence(check_seed(seed)).spawn(1)[0])

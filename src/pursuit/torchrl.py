@@ -52,6 +52,7 @@ from pursuit.env.rng import env_keys
 from pursuit.env.state import EnvState, copy_state, empty_state
 from pursuit.env.vector import MAX_ENVS, check_actions, check_memory
 from pursuit.errors import UsageError
+from pursuit.seeding import check_seed
 
 __all__ = ["GROUPS", "PursuitEnv", "make_env"]
 
@@ -68,14 +69,11 @@ def _check_num_envs(num_envs: Any) -> int:
 
 
 def _check_seed(seed: Any) -> int:
-    """A seed as an int in [0, 2**63); None draws one from OS entropy."""
+    """A seed as an int in [0, 2**63) (:func:`pursuit.seeding.check_seed`); None draws one
+    from OS entropy."""
     if seed is None:
         return int(np.random.SeedSequence().generate_state(1, np.uint64)[0] >> np.uint64(1))
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
-        raise UsageError(f"seed: expected a non-negative integer or None, got {seed!r}")
-    if not 0 <= seed < 2**63:
-        raise UsageError(f"seed: {seed} out of range; allowed [0, 2**63 - 1]")
-    return int(seed)
+    return check_seed(seed)
 
 
 def _check_device(device: Any) -> torch.device:

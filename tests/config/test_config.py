@@ -249,6 +249,26 @@ def test_missing_toml_file(tmp_path):
 
 
 # --------------------------------------------------------------------------- VecEnv
+@pytest.mark.parametrize("seed", [-1, 2**63, 1.5, "7", True, np.float64(2.0)])
+def test_vec_env_rejects_what_is_not_a_seed(seed):
+    """A float is not truncated, a string not parsed, a negative seed not left to NumPy."""
+    with pytest.raises(ValueError, match=r"^seed: .* is not an integer in \[0, "):
+        VecEnv(load_scenario("paper"), num_envs=2, seed=seed)
+    env = VecEnv(load_scenario("paper"), num_envs=2)
+    with pytest.raises(ValueError, match=r"^seed: "):
+        env.reset(seed=seed)
+
+
+def test_vec_env_seeds_are_python_or_numpy_integers_and_none_is_zero():
+    obs = [
+        VecEnv(load_scenario("paper"), num_envs=3, seed=s).reset()["pursuer"]
+        for s in (3, np.int64(3), None, 0)
+    ]
+    np.testing.assert_array_equal(obs[0], obs[1])
+    np.testing.assert_array_equal(obs[2], obs[3])  # documented: None is seed 0
+    assert not np.array_equal(obs[0], obs[2])
+
+
 @pytest.mark.parametrize("num_envs", [0, -3, MAX_ENVS + 1, 2.5, True, "4", None])
 def test_vec_env_rejects_bad_num_envs(num_envs):
     with pytest.raises(ValueError, match=r"^num_envs: ") as info:

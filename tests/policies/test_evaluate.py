@@ -133,3 +133,22 @@ def test_a_bad_env_count_is_a_config_error(num_envs) -> None:
     with pytest.raises(ConfigError, match="num_envs") as info:
         pursuit.make_vec_env("paper", num_envs=num_envs)
     assert isinstance(info.value, ValueError) and info.value.path == "num_envs"
+
+
+def test_evaluate_takes_integer_seeds_only_and_records_them_as_ints() -> None:
+    """A float seed was truncated in play but recorded as given; NumPy integers are seeds."""
+    with pytest.raises(ValueError, match=r"^seed: 1.7 is not an integer in \[0, "):
+        pursuit.evaluate("greedy", "flee", episodes=2, seed=1.7)
+    a = pursuit.evaluate("random", "random", episodes=3, seed=np.int64(5))
+    b = pursuit.evaluate("random", "random", episodes=3, seed=5)
+    assert type(a.summary["seed"]) is int and a.summary == b.summary
+
+
+def test_a_rollout_episode_must_be_a_non_negative_integer() -> None:
+    from pursuit.policies.rollout import rollout
+    from pursuit.policies.scripted import make_scripted
+
+    cfg = load_scenario("paper")
+    p, e = make_scripted("greedy", "pursuer", cfg), make_scripted("flee", "evader", cfg)
+    with pytest.raises(ValueError, match=r"^episode: -1 is not an integer in \[0, "):
+        rollout("paper", p, e, seed=0, episode=-1)

@@ -20,6 +20,7 @@ from pursuit.env.params import make_params
 from pursuit.env.rng import env_keys
 from pursuit.env.state import EnvState, empty_state, state_bytes
 from pursuit.errors import ActionError, ConfigError
+from pursuit.seeding import check_seed
 
 MAX_ENVS = 1 << 20
 
@@ -50,6 +51,10 @@ class VecEnv:
     >>> obs = env.reset()                 # TeamObs: obs["pursuer"] (64, 3, 15) float32
     >>> out = env.step(actions)           # actions (64, 4, 2) in [-1, 1] -> StepOut
     >>> out.reward, out.done, out.obs     # (64, 4), (64,), the observations to act on next
+
+    ``seed`` (an integer in [0, 2⁶³ − 1]) keys every env's stream; ``None`` is seed 0, so an
+    unseeded VecEnv is deterministic (PettingZoo's :func:`pursuit.pettingzoo.parallel_env`
+    draws fresh entropy for an unseeded ``reset()``, as Gymnasium does).
 
     Agents are ordered pursuers first, then evaders (``agent_names``: ``pursuer_0 …``,
     ``evader_0 …``). Actions are one (E, N, 2) array of force commands [F_x, F_y] in
@@ -94,7 +99,7 @@ class VecEnv:
         self.action_dim = 2
         self.action_space = gymnasium.spaces.Box(-1.0, 1.0, (2,), np.float32)
         self.observation_spaces = {t: observation_space(config, t) for t in self.team_sizes}
-        self._seed = 0 if seed is None else int(seed)
+        self._seed = 0 if seed is None else check_seed(seed)  # None: seed 0 (deterministic)
         self.state: EnvState = empty_state(self.num_envs, self.num_agents, config.n_obstacles)
         self.obs: TeamObs | None = None
 
@@ -105,7 +110,7 @@ class VecEnv:
         """
         announce_compile()
         if seed is not None or not self.state.rng.any():
-            self._seed = self._seed if seed is None else int(seed)
+            self._seed = self._seed if seed is None else check_seed(seed)
             self.state = self.state._replace(rng=env_keys(self._seed, self.num_envs))
         self.state, self.obs = core.reset(self.params, self.state)
         return self.obs

@@ -22,7 +22,7 @@ from pursuit.env.rng import env_keys
 from pursuit.env.vector import VecEnv
 from pursuit.errors import UsageError
 from pursuit.policies.policy import player_name, player_scenario, team_player
-from pursuit.seeding import eval_rng
+from pursuit.seeding import check_seed, eval_rng
 
 #: ``act(pursuers, evaders, obs) -> (E, N, 2)``: how a game's joint action is made from its
 #: two players and the observation dict (``joint_action`` by default; a test-time
@@ -167,6 +167,7 @@ def evaluate(
     Returns the per-episode rows and their summary with 95 % intervals (:func:`summarize`).
     """
     check_episodes(episodes)
+    seed = check_seed(seed)  # the summary records it as played: an int
     cfg = game_scenario((pursuers, evaders), scenario, overrides)
     rng = eval_rng(seed)
     p = team_player(pursuers, "pursuer", cfg, rng, checkpoint)
