@@ -74,7 +74,7 @@ def _check_seed(seed: Any) -> int:
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
         raise UsageError(f"seed: expected a non-negative integer or None, got {seed!r}")
     if not 0 <= seed < 2**63:
-        raise UsageError(f"seed: {seed} out of range; allowed [0, 2**63 - 1]")
+        raise UsageError(f"seed: {seed} out of range; allowed [0, {2**63 - 1}]")
     return int(seed)
 
 

@@ -69,7 +69,7 @@ BAD = [
     (dict(obstacle_speed=-1.0), "obstacle_speed", ["[0, inf)"]),
     (dict(sensor_rays=0), "sensor_rays", ["0", "[1, 64]"]),
     (dict(sensor_fov_deg=400.0), "sensor_fov_deg", ["400.0", "[0, 360]"]),
-    (dict(spawn_tries=0), "spawn_tries", ["0", "[1, 1e+06]"]),
+    (dict(spawn_tries=0), "spawn_tries", ["0", "[1, 1000000]"]),
     (dict(spawn_margin=10.0), "spawn_margin", ["10.0", "[0, 10)"]),
     # team sizes
     (dict(num_pursuers=0), "num_pursuers", ["0", "[1, 64]"]),
@@ -305,3 +305,40 @@ def test_actions_on_the_boundary_are_accepted(env4):
     a[0, 0] = [1.0 + 1e-9, -1.0 - 1e-9]  # float rounding of a tanh output
     env4.step(a.astype(np.float32))
     env4.step(a)
+
+
+# --------------------------------------------------------------------------- NumPy scalars
+def test_numpy_scalars_count_as_numbers_and_are_stored_plain():
+    from pursuit.config.run import load_run
+    from pursuit.training.runs import config_toml
+
+    env = make_vec_env("paper", num_obstacles=np.int64(3), arena_size=np.float32(30.0))
+    assert env.config.num_obstacles == 3 and type(env.config.num_obstacles) is int
+    assert env.config.arena_size == 30.0 and type(env.config.arena_size) is float
+    run = load_run("smoke", overrides={"train": {"seed": np.int64(3)}})
+    assert type(run.train.seed) is int
+    assert run == load_run("smoke", overrides={"train": {"seed": 3}})
+    lr = load_run("smoke", overrides={"learner": {"actor_lr": np.float32(0.5)}})
+    assert type(lr.learner.actor_lr) is float and lr.learner.actor_lr == 0.5
+    assert "seed = 3\n" in config_toml(run) and "actor_lr = 0.5\n" in config_toml(lr)
+
+
+@pytest.mark.parametrize("flag", [True, np.bool_(True)])
+@pytest.mark.parametrize(
+    ("key", "says"), [("num_obstacles", "expected an integer"), ("dt", "expected a number")]
+)
+def test_bools_are_still_not_numbers(flag, key, says):
+    with pytest.raises(ConfigError, match=f"^{key}: {says}"):
+        load_scenario("paper", **{key: flag})
+
+
+def test_integer_bounds_print_exactly():
+    from pursuit.config.run import load_run
+
+    with pytest.raises(ConfigError) as info:
+        load_run("smoke", overrides={"train": {"seed": -1}})
+    assert str(info.value) == "train.seed: -1 is out of range; allowed [0, 9223372036854775807]"
+    with pytest.raises(ConfigError, match=r"allowed \[1, 1000000000\]$"):
+        load_run("smoke", overrides={"train": {"episodes": 0}})
+    with pytest.raises(ConfigError, match=r"allowed \(0, 10000\]$"):  # a float field: as ever
+        load_scenario("paper", arena_size=0.0)

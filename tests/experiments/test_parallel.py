@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
 import pytest
 
 from pursuit.errors import ConfigError, UsageError
@@ -42,7 +43,7 @@ def test_a_jobs_error_reaches_the_caller_whole(workers: int) -> None:
     assert (info.value.path, info.value.message) == ("robustness.shift.x", "unknown field")
 
 
-@pytest.mark.parametrize("bad", [0, -2, 1025, 1.5, True, "2"])
+@pytest.mark.parametrize("bad", [0, -2, 1025, 1.5, True, "2", np.bool_(True), np.int64(0)])
 def test_bad_workers_name_the_flag_value_and_range(bad: object) -> None:
     with pytest.raises(UsageError, match=r"--workers: .* out of range; allowed \[1, 1024\]"):
         check_workers(bad)
@@ -52,6 +53,10 @@ def test_bad_workers_name_the_flag_value_and_range(bad: object) -> None:
 
 def test_no_workers_means_every_core() -> None:
     assert check_workers(None) >= 1 and check_workers(4) == 4
+
+
+def test_a_numpy_worker_count_is_a_plain_int() -> None:
+    assert check_workers(np.int64(3)) == 3 and type(check_workers(np.int32(3))) is int
 
 
 def test_a_reproduction_starts_a_pool_only_for_work_that_pays_for_it() -> None:

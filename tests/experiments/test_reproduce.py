@@ -446,3 +446,21 @@ def test_an_evaluation_that_cannot_load_its_run_leaves_no_folder(tmp_path: Path)
     with pytest.raises(UsageError, match="not a pursuit run folder"):
         evaluations._exp3(tmp_path, cell, run_dir, print)
     assert not (tmp_path / "eval").exists()
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"seeds": np.bool_(True)}, "--seeds: np.True_ out of range; allowed [1, 100]"),
+        ({"seeds": "2"}, "--seeds: '2' out of range; allowed [1, 100]"),
+        ({"batch": "2"}, "--batch-seeds: '2' out of range; allowed [1, 1024]"),
+        ({"batch": np.int64(0)}, "--batch-seeds: np.int64(0) out of range; allowed [1, 1024]"),
+    ],
+)
+def test_bad_counts_in_python_are_usage_errors(tmp_path: Path, kwargs, message: str) -> None:
+    from pursuit.errors import UsageError
+
+    out = tmp_path / "rep"
+    with pytest.raises(UsageError) as info:
+        reproduce(["exp1"], out=out, progress=False, **kwargs)
+    assert str(info.value) == message and not out.exists()

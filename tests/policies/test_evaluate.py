@@ -115,11 +115,17 @@ def test_the_progress_bar_counts_whole_episodes(capsys) -> None:
 
 
 # ------------------------------------------------------------------------- Python API errors
-@pytest.mark.parametrize("episodes", [-5, 0, 2.5, True])
+@pytest.mark.parametrize("episodes", [-5, 0, 2.5, True, np.bool_(True), "3", np.int64(0)])
 def test_the_python_api_names_its_parameter(episodes) -> None:
     with pytest.raises(UsageError, match=r"^episodes: .* out of range") as info:
         pursuit.evaluate("greedy", "flee", episodes=episodes)
     assert "--episodes" not in str(info.value)
+
+
+def test_a_numpy_episode_count_is_a_count() -> None:
+    result = pursuit.evaluate("greedy", "flee", episodes=np.int64(2))
+    assert result.summary["episodes"] == 2 and type(result.summary["episodes"]) is int
+    assert len(result.rows["success"]) == 2
 
 
 def test_the_cli_names_its_flag(capsys) -> None:

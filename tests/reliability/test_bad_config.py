@@ -212,20 +212,24 @@ TOML_CASES = [
     (
         "train.episodes-0",
         "[train]\nepisodes = 0",
-        ["train.episodes:", "0 is out of range", "[1, 1e+09]"],
+        ["train.episodes:", "0 is out of range", "[1, 1000000000]"],
     ),
     ("train.num_envs--1", "[train]\nnum_envs = -1", ["train.num_envs:", "-1", "[1, 65536]"]),
-    ("train.buffer_size-0", "[train]\nbuffer_size = 0", ["train.buffer_size:", "0", "[1, 1e+09]"]),
-    ("train.batch_size-0", "[train]\nbatch_size = 0", ["train.batch_size:", "0", "[1, 1e+07]"]),
+    (
+        "train.buffer_size-0",
+        "[train]\nbuffer_size = 0",
+        ["train.buffer_size:", "0", "[1, 1000000000]"],
+    ),
+    ("train.batch_size-0", "[train]\nbatch_size = 0", ["train.batch_size:", "0", "[1, 10000000]"]),
     (
         "train.update_every--5",
         "[train]\nupdate_every = -5",
-        ["train.update_every:", "-5", "[1, 1e+09]"],
+        ["train.update_every:", "-5", "[1, 1000000000]"],
     ),
     (
         "train.checkpoint_every-0",
         "[train]\ncheckpoint_every = 0",
-        ["train.checkpoint_every:", "0", "[1, 1e+09]"],
+        ["train.checkpoint_every:", "0", "[1, 1000000000]"],
     ),
     (
         "train.keep_checkpoints-0",
@@ -407,7 +411,7 @@ CLI_CASES = [
         ["--set", "learner.critic_lr=1e6"],
         ["learner.critic_lr:", "1000000.0", "(0, 10]"],
     ),
-    ("flag-episodes", ["--episodes", "-3"], ["train.episodes:", "-3", "[1, 1e+09]"]),
+    ("flag-episodes", ["--episodes", "-3"], ["train.episodes:", "-3", "[1, 1000000000]"]),
     ("flag-num-envs", ["--num-envs", "0"], ["train.num_envs:", "0", "[1, 65536]"]),
     (
         "flag-num-envs-over-episodes",  # the smoke preset's 200 episodes

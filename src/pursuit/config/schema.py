@@ -20,6 +20,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Literal, TypeVar, get_args, get_origin
 
+import numpy as np
+
 from pursuit.errors import ConfigError
 
 T = TypeVar("T")
@@ -40,9 +42,17 @@ class Bound:
             return False
         return not (self.hi is not None and (x >= self.hi if self.hi_open else x > self.hi))
 
-    def describe(self) -> str:
-        left = "-inf" if self.lo is None else f"{self.lo:g}"
-        right = "inf" if self.hi is None else f"{self.hi:g}"
+    def describe(self, integer: bool = False) -> str:
+        """The interval as text, e.g. ``(0, 10]``; ``integer``: the field holds integers, so
+        its ends print exactly (``[0, 9223372036854775807]``, not ``[0, 9.22337e+18]``)."""
+
+        def end(x: float) -> str:
+            if integer and float(x).is_integer():
+                return str(int(x))
+            return f"{x:g}"
+
+        left = "-inf" if self.lo is None else end(self.lo)
+        right = "inf" if self.hi is None else end(self.hi)
         lb = "(" if self.lo_open or self.lo is None else "["
         rb = ")" if self.hi_open or self.hi is None else "]"
         return f"{lb}{left}, {right}{rb}"
@@ -67,12 +77,21 @@ def spec(
     return field(default=default, metadata=meta)
 
 
+def as_int(value: Any) -> int | None:
+    """``value`` as a plain int if it is an integer (Python or NumPy), else None; a bool
+    (Python or ``np.bool_``) is not an integer here."""
+    if isinstance(value, (int, np.integer)) and not isinstance(value, bool):
+        return int(value)
+    return None
+
+
 def check_bound(path: str, value: float, bound: Bound | None) -> None:
     if isinstance(value, float) and not math.isfinite(value):
         allowed = f"; allowed {bound.describe()}" if bound is not None else ""
         raise ConfigError(path, f"{value} is not a finite number{allowed}")
     if bound is not None and not bound.contains(value):
-        raise ConfigError(path, f"{value!r} is out of range; allowed {bound.describe()}")
+        allowed = bound.describe(integer=isinstance(value, int))
+        raise ConfigError(path, f"{value!r} is out of range; allowed {allowed}")
 
 
 def check_choice(path: str, value: Any, choices: tuple[str, ...] | None) -> None:
@@ -121,15 +140,17 @@ def _coerce(path: str, value: Any, tp: Any, bound: Bound | None) -> Any:
             raise ConfigError(path, f"expected true or false, got {value!r}")
         return value
     if tp is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            if isinstance(value, float) and value.is_integer():
-                value = int(value)
-            else:
-                raise ConfigError(path, f"expected an integer, got {value!r}")
+        # NumPy scalars count (stored as a plain int); bools (np.bool_ too) do not.
+        if as_int(value) is not None:
+            value = as_int(value)
+        elif isinstance(value, (float, np.floating)) and float(value).is_integer():
+            value = int(value)
+        else:
+            raise ConfigError(path, f"expected an integer, got {value!r}")
         check_bound(path, value, bound)
         return value
     if tp is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
             raise ConfigError(path, f"expected a number, got {value!r}")
         value = float(value)
         check_bound(path, value, bound)

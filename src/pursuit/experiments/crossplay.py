@@ -82,7 +82,7 @@ def evaluate_crossplay(
     """
     from tqdm.auto import tqdm
 
-    check_episodes(episodes, name="--episodes")
+    episodes = check_episodes(episodes, name="--episodes")
     check_workers(workers)
     ps = contenders(pursuers, "pursuer", "--pursuers", checkpoint)
     es = contenders(evaders, "evader", "--evaders", checkpoint)

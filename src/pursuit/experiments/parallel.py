@@ -24,6 +24,7 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from multiprocessing import active_children, get_context
 from typing import Any, TypeVar
 
+from pursuit.config.schema import as_int
 from pursuit.errors import UsageError
 from pursuit.signals import SignalScope
 
@@ -32,13 +33,14 @@ R = TypeVar("R")
 
 
 def check_workers(workers: Any, flag: str = "--workers") -> int:
-    """``workers`` as a positive int (None: the number of cores); anything else is a
-    UsageError naming ``flag``, the value and the allowed range."""
+    """``workers`` as a positive plain int (a NumPy integer counts; None: the number of
+    cores); anything else is a UsageError naming ``flag``, the value and the allowed range."""
     if workers is None:
         return max(1, os.cpu_count() or 1)
-    if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= 1024:
+    n = as_int(workers)
+    if n is None or not 1 <= n <= 1024:
         raise UsageError(f"{flag}: {workers!r} out of range; allowed [1, 1024]")
-    return workers
+    return n
 
 
 _IN_WORKER = False

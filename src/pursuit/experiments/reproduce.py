@@ -32,6 +32,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+from pursuit.config.schema import as_int
 from pursuit.errors import Interrupted, UsageError
 from pursuit.experiments import evaluations
 from pursuit.experiments.evaluations import EVAL_SEED
@@ -139,10 +140,12 @@ def reproduce(
 
     if scale not in SCALES:
         raise UsageError(f"--scale: {scale!r} is not one of {', '.join(SCALES)}")
-    if isinstance(seeds, bool) or not isinstance(seeds, int) or not 1 <= seeds <= MAX_SEEDS:
+    n_seeds, n_batch = as_int(seeds), as_int(batch)
+    if n_seeds is None or not 1 <= n_seeds <= MAX_SEEDS:
         raise UsageError(f"--seeds: {seeds!r} out of range; allowed [1, {MAX_SEEDS}]")
-    if batch is not None and (isinstance(batch, bool) or not 1 <= batch <= 1024):
+    if batch is not None and (n_batch is None or not 1 <= n_batch <= 1024):
         raise UsageError(f"--batch-seeds: {batch!r} out of range; allowed [1, 1024]")
+    seeds, batch = n_seeds, n_batch
     if workers is not None:
         check_workers(workers)
     # Where and on what the runs train, before anything is printed or written: a run

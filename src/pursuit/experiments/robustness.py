@@ -244,7 +244,7 @@ def evaluate_robustness(
     cfg = config if config is not None else RobustnessConfig()
     if side not in SIDES:
         raise UsageError(f"--side: {side!r} is not one of pursuers, evaders")
-    check_episodes(episodes, name="--episodes")
+    episodes = check_episodes(episodes, name="--episodes")
     check_workers(workers)
     team = SIDES[side]
     other = "evader" if team == "pursuer" else "pursuer"

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from pursuit.config import ScenarioConfig
+from pursuit.config.schema import as_int
 from pursuit.env.metrics import EPISODE_COLUMNS, episode_metrics
 from pursuit.env.rng import env_keys
 from pursuit.env.vector import VecEnv
@@ -166,7 +167,7 @@ def evaluate(
     "newest" refuses a damaged newest checkpoint, "auto" loads the newest intact one.
     Returns the per-episode rows and their summary with 95 % intervals (:func:`summarize`).
     """
-    check_episodes(episodes)
+    episodes = check_episodes(episodes)
     cfg = game_scenario((pursuers, evaders), scenario, overrides)
     rng = eval_rng(seed)
     p = team_player(pursuers, "pursuer", cfg, rng, checkpoint)
@@ -179,12 +180,15 @@ def evaluate(
     return EvalResult(rows, summary)
 
 
-def check_episodes(episodes: Any, most: float = math.inf, name: str = "episodes") -> None:
-    """An episode count in [1, ``most``], or a UsageError naming ``name`` (the Python
-    parameter; the CLI checks its flag, ``--episodes``, with the same bounds first)."""
-    allowed = "[1, inf)" if most == math.inf else f"[1, {most:g}]"
-    if isinstance(episodes, bool) or not isinstance(episodes, int) or not 1 <= episodes <= most:
+def check_episodes(episodes: Any, most: float = math.inf, name: str = "episodes") -> int:
+    """An episode count in [1, ``most``] as a plain int (a NumPy integer counts), or a
+    UsageError naming ``name`` (the Python parameter; the CLI checks its flag,
+    ``--episodes``, with the same bounds first)."""
+    allowed = "[1, inf)" if most == math.inf else f"[1, {int(most)}]"
+    n = as_int(episodes)
+    if n is None or not 1 <= n <= most:
         raise UsageError(f"{name}: {episodes!r} out of range; allowed {allowed}")
+    return n
 
 
 def game_scenario(

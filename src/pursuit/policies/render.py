@@ -106,7 +106,7 @@ def record_players(
 
     from pursuit.policies.evaluate import check_episodes
 
-    check_episodes(episodes, MAX_RECORDED)
+    episodes = check_episodes(episodes, MAX_RECORDED)
     out = Path(out)
     trajs, files = [], []
     for k in tqdm(range(episodes), desc="rollout", unit="ep", disable=not progress, leave=False):

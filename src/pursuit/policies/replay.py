@@ -235,7 +235,7 @@ def record_episodes(
     from pursuit.policies.evaluate import check_episodes
     from pursuit.policies.render import game
 
-    check_episodes(episodes, MAX_EPISODES)
+    episodes = check_episodes(episodes, MAX_EPISODES)
     config, pol_p, pol_e, label = game(pursuers, evaders, scenario, overrides, seed, checkpoint)
     trajs = []
     for k in tqdm(range(episodes), desc="replay", unit="ep", disable=not progress, leave=False):
