@@ -11,6 +11,7 @@ import pandas as pd
 import pytest
 
 from pursuit.cli import main
+from pursuit.errors import UsageError
 from pursuit.experiments.crossplay import (
     COLUMNS,
     crossplay_matrix,
@@ -146,6 +147,38 @@ def test_cli_bad_input_exits_2(tmp_path, capsys, args, message) -> None:
         code = int(exc.code or 0)
     err = capsys.readouterr().err
     assert code == 2 and message in err and "Traceback" not in err
+
+
+def test_only_evaluates_just_the_pairs_it_names() -> None:
+    df = evaluate_crossplay(
+        ["greedy", "random"], ["flee", "still"], episodes=2, only=[("random", "still")]
+    )
+    assert list(zip(df.pursuers, df.evaders)) == [("random", "still")]
+
+
+@pytest.mark.parametrize(
+    ("only", "says"),
+    [
+        (
+            [("greedy", "flee"), ("greedyx", "flee")],
+            "only: the pair ('greedyx', 'flee') names pursuer 'greedyx', which is not one of the "
+            "pursuers given (did you mean 'greedy'?); pairs are matched by the names as given in "
+            "pursuers: 'greedy', 'random'",
+        ),
+        (
+            [("greedy", "fle")],
+            "only: the pair ('greedy', 'fle') names evader 'fle', which is not one of the "
+            "evaders given (did you mean 'flee'?); pairs are matched by the names as given in "
+            "evaders: 'flee', 'still'",
+        ),
+        ([("flee", "greedy")], "names pursuer 'flee', which is not one of the pursuers given"),
+        (["greedy"], "only: 'greedy' is not a (pursuer, evader) pair of names"),
+    ],
+)
+def test_an_only_pair_that_matches_nothing_is_refused(only, says: str) -> None:
+    with pytest.raises(UsageError) as info:
+        evaluate_crossplay(["greedy", "random"], ["flee", "still"], episodes=2, only=only)
+    assert says in str(info.value), str(info.value)
 
 
 # --------------------------------------------------------------------------- in a reproduction

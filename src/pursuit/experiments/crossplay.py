@@ -13,6 +13,7 @@ pure functions of those rows, so ``pursuit report`` rebuilds them without playin
 
 from __future__ import annotations
 
+import difflib
 from collections.abc import Callable, Collection, Mapping, Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -23,6 +24,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from pursuit.config import ScenarioConfig
+from pursuit.errors import UsageError
 from pursuit.experiments import paper
 from pursuit.experiments.parallel import check_workers, ordered_map
 from pursuit.experiments.players import (
@@ -74,8 +76,9 @@ def evaluate_crossplay(
 
     ``pursuers``/``evaders``: run folders (their pursuer / evader team) or scripted names.
     ``workers``: processes evaluating at once (the rows are the same for any number).
-    ``only``: evaluate just these (pursuer, evader) pairs of names as given (the rows are
-    those of the whole table: every pair seeds itself).
+    ``only``: evaluate just these (pursuer, evader) pairs of names as given in
+    ``pursuers``/``evaders`` (the rows are those of the whole table: every pair seeds
+    itself); a pair naming a player not given is a UsageError.
     ``checkpoint``: "newest" refuses a run whose newest checkpoint is damaged; "auto" loads
     its newest intact one (:func:`pursuit.load_policy`). ``on_progress``: called with the
     fraction of the pairs done, as each finishes.
@@ -88,8 +91,9 @@ def evaluate_crossplay(
     es = contenders(evaders, "evader", "--evaders", checkpoint)
     check_seeds(ps, "--pursuers")
     check_seeds(es, "--evaders")
+    wanted = None if only is None else _check_only(only, ps, es)
     cfg = common_scenario(ps + es, scenario, overrides)
-    pairs = [(p, e) for p in ps for e in es if only is None or (p.name, e.name) in only]
+    pairs = [(p, e) for p in ps for e in es if wanted is None or (p.name, e.name) in wanted]
     bar = tqdm(total=len(pairs) * episodes, unit="ep", disable=not progress, desc="crossplay")
 
     count = [0]
@@ -107,6 +111,31 @@ def evaluate_crossplay(
     bar.close()
     df = pd.DataFrame(recs, columns=list(COLUMNS))
     return df.astype({"pursuers_seed": "Int64", "evaders_seed": "Int64"})
+
+
+def _check_only(
+    only: Collection[tuple[str, str]], ps: Sequence[Contender], es: Sequence[Contender]
+) -> set[tuple[str, str]]:
+    """``only`` as a set of (pursuer, evader) names (a Path counts as its text); a pair that
+    is not one of the names as given in ``pursuers`` × ``evaders`` is a UsageError naming
+    it and the names it could have used."""
+    names = {"pursuers": [c.name for c in ps], "evaders": [c.name for c in es]}
+    wanted = set()
+    for pair in only:
+        if isinstance(pair, (str, bytes)) or not isinstance(pair, Sequence) or len(pair) != 2:
+            raise UsageError(f"only: {pair!r} is not a (pursuer, evader) pair of names")
+        p, e = str(pair[0]), str(pair[1])
+        for side, name in (("pursuers", p), ("evaders", e)):
+            if name not in names[side]:
+                near = difflib.get_close_matches(name, names[side], n=1)
+                hint = f" (did you mean {near[0]!r}?)" if near else ""
+                raise UsageError(
+                    f"only: the pair {(p, e)!r} names {side[:-1]} {name!r}, which is not one "
+                    f"of the {side} given{hint}; pairs are matched by the names as given in "
+                    f"{side}: {', '.join(map(repr, names[side]))}"
+                )
+        wanted.add((p, e))
+    return wanted
 
 
 class _Pair(NamedTuple):
