@@ -18,6 +18,7 @@ from pursuit.experiments.players import one_torch_thread
 from pursuit.experiments.robustness import (
     COLUMNS,
     FAMILIES,
+    RobustnessConfig,
     evaluate_robustness,
     load_robustness,
     with_worst_case,
@@ -291,6 +292,34 @@ def test_config_validation_names_key_value_and_range(tmp_path: Path) -> None:
     cfg = load_robustness(path, {"pgd_steps": 2})
     assert cfg.obs_noise == (0.0, 0.3) and cfg.pgd_steps == 2
     assert cfg.levels("attack_pgd")[0] == ("mad", 0.0)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "table"),
+    [
+        ({"families": ("obs_nois",)}, {"families": ["obs_nois"]}),
+        ({"obs_noise": (-1.0,)}, {"obs_noise": [-1.0]}),
+        ({"ray_dropout": (0.0, 1.5)}, {"ray_dropout": [0.0, 1.5]}),
+        ({"pgd_attacks": ("mad", "max_q")}, {"pgd_attacks": ["mad", "max_q"]}),
+        ({"pgd_steps": -1}, {"pgd_steps": -1}),
+    ],
+)
+def test_a_config_built_directly_is_checked_as_a_table_is(kwargs, table) -> None:
+    """evaluate_robustness refuses a bad RobustnessConfig(...) before evaluating anything,
+    with the message load_robustness gives for the same [robustness] table."""
+    with pytest.raises(ConfigError) as want:
+        load_robustness(table)
+    with pytest.raises(ConfigError) as got:
+        cfg = RobustnessConfig(**kwargs)
+        evaluate_robustness(["greedy"], "pursuers", "flee", episodes=2, config=cfg)
+    assert str(got.value) == str(want.value) and str(got.value).startswith("robustness.")
+    assert "allowed" in str(got.value) or "not one of" in str(got.value)
+
+
+def test_a_good_config_built_directly_is_evaluated() -> None:
+    cfg = RobustnessConfig(families=("obs_noise",), obs_noise=(0.5,))
+    df = evaluate_robustness(["greedy"], "pursuers", "flee", episodes=2, config=cfg)
+    assert list(df["family"]) == ["clean", "obs_noise"]
 
 
 @pytest.mark.parametrize("workers", [1, 2])

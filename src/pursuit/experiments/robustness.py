@@ -231,6 +231,8 @@ def evaluate_robustness(
     """Rows of ``robustness.csv`` (:data:`COLUMNS`): one per run × family × level, plus each
     run's clean evaluation and its worst attack per ε (family ``attack_worst``).
 
+    ``config``: the families and levels (default :class:`RobustnessConfig`'s); one built
+    directly is validated as :func:`load_robustness` validates a ``[robustness]`` table.
     ``side``: "pursuers" | "evaders", the team evaluated (and perturbed) of every run.
     ``opponent``: "own" (each run's own other team), a run folder or a scripted name.
     ``workers``: processes evaluating at once (:func:`pursuit.experiments.parallel.ordered_map`;
@@ -241,7 +243,7 @@ def evaluate_robustness(
     """
     from tqdm.auto import tqdm
 
-    cfg = config if config is not None else RobustnessConfig()
+    cfg = load_robustness(config)  # one built directly is checked as a [robustness] table
     if side not in SIDES:
         raise UsageError(f"--side: {side!r} is not one of pursuers, evaders")
     episodes = check_episodes(episodes, name="--episodes")
