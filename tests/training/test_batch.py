@@ -259,3 +259,41 @@ def test_a_batch_says_when_mkl_is_not_strict(tmp_path: Path, monkeypatch, capsys
     monkeypatch.setattr(blas, "strict", lambda: True)
     train_batch(run, [(s, tmp_path / f"n{s}") for s in SEEDS[:2]], progress=False)
     assert "strict mode" not in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("members", "says"),
+    [
+        ([(0, "a"), (1, "a")], "members: repeats run folder(s) {a}; each member writes its own"),
+        ([(0, "a"), (1, "b/../a")], "members: repeats run folder(s) {a}, {b};"),
+        ([(0, "a"), (0, "b")], "members: repeats seed(s) 0; each member trains its own"),
+        (
+            [(0, "a"), ("1", "b")],
+            "members[1]: seed '1' out of range; allowed [0, 9223372036854775807]",
+        ),
+        ([(-1, "a")], "members[0]: seed -1 out of range; allowed [0, 9223372036854775807]"),
+        ([(True, "a")], "members[0]: seed True out of range"),
+        ([(0, "a"), (1,)], "members[1]: (1,) is not a (seed, run folder) pair"),
+        ([(0, 5)], "members[0]: folder 5 is not a path"),
+    ],
+)
+def test_a_bad_member_list_is_refused_before_anything_is_written(
+    tmp_path: Path, members: list[tuple[Any, ...]], says: str
+) -> None:
+    from pursuit.errors import UsageError
+
+    given = [
+        (m[0], tmp_path / m[1]) if len(m) == 2 and isinstance(m[1], str) else m for m in members
+    ]
+    with pytest.raises(UsageError) as info:
+        train_batch(_run(), given, progress=False)  # type: ignore[arg-type]
+    assert says.format(a=tmp_path / "a", b=tmp_path / "b/../a") in str(info.value)
+    assert not list(tmp_path.iterdir())  # no run folder, no lock, nothing
+
+
+def test_numpy_seeds_are_seeds(tmp_path: Path) -> None:
+    trainer = BatchTrainer(_run(), [(np.int64(4), tmp_path / "a")], progress=False)
+    try:
+        assert [m.seed for m in trainer.members] == [4] and type(trainer.members[0].seed) is int
+    finally:
+        trainer.close()

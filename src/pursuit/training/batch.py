@@ -160,6 +160,39 @@ class Member:
     episodes_before: int = 0
 
 
+def check_members(members: Sequence[tuple[int, Path]]) -> list[tuple[int, Path]]:
+    """``members`` as [(seed as a plain int, folder as a Path)], or a UsageError: a seed
+    that is not an integer in [0, 2**63 - 1], or a seed or folder (compared resolved) given
+    to two members, which would train the same run twice or write one folder twice."""
+    from pursuit.config.schema import as_int
+
+    hi = 2**63 - 1
+    out: list[tuple[int, Path]] = []
+    for k, member in enumerate(members):
+        if isinstance(member, (str, bytes)) or not isinstance(member, Sequence) or len(member) != 2:
+            raise UsageError(f"members[{k}]: {member!r} is not a (seed, run folder) pair")
+        seed, folder = as_int(member[0]), member[1]
+        if seed is None or not 0 <= seed <= hi:
+            raise UsageError(f"members[{k}]: seed {member[0]!r} out of range; allowed [0, {hi}]")
+        if not isinstance(folder, (str, os.PathLike)):
+            raise UsageError(f"members[{k}]: folder {folder!r} is not a path (str or Path)")
+        out.append((seed, Path(folder)))
+    seeds = [s for s, _ in out]
+    dup = sorted({s for s in seeds if seeds.count(s) > 1})
+    if dup:
+        raise UsageError(
+            f"members: repeats seed(s) {', '.join(map(str, dup))}; each member trains its own"
+        )
+    where = [d.resolve() for _, d in out]
+    again = [str(d) for k, (_, d) in enumerate(out) if where.count(where[k]) > 1]
+    if again:
+        raise UsageError(
+            f"members: repeats run folder(s) {', '.join(dict.fromkeys(again))}; each member "
+            "writes its own"
+        )
+    return out
+
+
 class BatchTrainer:
     """Trains ``members`` [(seed, run folder)] of ``run`` (whose own seed is ignored) as one.
 
@@ -180,6 +213,7 @@ class BatchTrainer:
     ) -> None:
         if not members:
             raise UsageError("--seeds: a batch needs at least one seed")
+        members = check_members(members)  # before anything is written
         self.run, self.progress, self.batch_dir = run, progress, batch_dir
         self.chunk = chunk
         self.lock = FolderLock(batch_dir, "batch folder").acquire() if batch_dir else None
