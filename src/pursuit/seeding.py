@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from pursuit.config.schema import as_int
 from pursuit.errors import UsageError
 
 #: Seeds are integers in [0, MAX_SEED] (a 63-bit range, as ``train.seed``).
@@ -31,10 +32,10 @@ def check_seed(value: Any, name: str = "seed") -> int:
     """``value`` as a seed: a Python or NumPy integer (not a bool) in [0, :data:`MAX_SEED`],
     returned as an int; anything else is a UsageError naming ``name``, the value and the
     range (a float is not truncated, a string not parsed)."""
-    ok = isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
-    if not ok or not 0 <= int(value) <= MAX_SEED:
+    seed = as_int(value)
+    if seed is None or not 0 <= seed <= MAX_SEED:
         raise UsageError(f"{name}: {value!r} is not an integer in [0, {MAX_SEED}]")
-    return int(value)
+    return seed
 
 
 def seed63(ss: np.random.SeedSequence) -> int:
