@@ -13,6 +13,7 @@ from pursuit.config.run import load_run
 from pursuit.errors import ActionError, UsageError
 from pursuit.pettingzoo import parallel_env
 from pursuit.policies.render import record_players, render_players
+from pursuit.policies.rollout import rollout
 from pursuit.training.train import train
 
 SMALL = {"episodes": 20, "num_envs": 10, "batch_size": 32, "buffer_size": 2000, "warmup": 200}
@@ -89,6 +90,26 @@ def test_render_and_rollout_accept_a_users_player(tmp_path: Path) -> None:
     assert drawn["figure"].is_file()
     rec = record_players("greedy", Straight(), "exp3", {"max_steps": 3}, 0, 1, tmp_path, False)
     assert rec["metrics"].is_file()
+
+
+def test_rollout_takes_every_kind_of_player_evaluate_takes(policy: pursuit.Policy) -> None:
+    """Scripted names, a run folder, a whole Policy and a team player, as evaluate does."""
+    named = rollout("paper", "greedy", "flee", seed=5, episode=2)
+    rows = pursuit.evaluate("greedy", "flee", "paper", episodes=3, seed=5).rows
+    assert named.info["pursuers"] == "greedy" and named.info["evaders"] == "flee"
+    assert named.metrics["capture_events"] == int(rows["capture_events"][2])
+    assert named.metrics["return_pursuers"] == pytest.approx(float(rows["return_pursuers"][2]))
+    games = [
+        rollout("paper", p, "flee", seed=0, max_steps=5)
+        for p in (policy.source, str(policy.source), policy, policy.team("pursuer"))
+    ]
+    for traj in games[1:]:
+        np.testing.assert_array_equal(traj.positions, games[0].positions)
+    assert games[0].info["pursuers"] == policy.team("pursuer").name
+    both = rollout("paper", policy, policy, seed=0, max_steps=5)
+    np.testing.assert_array_equal(both.positions, games[0].positions)  # its evaders: flee
+    with pytest.raises(UsageError, match="is not a player"):
+        rollout("paper", 42, "flee", seed=0)
 
 
 def test_a_player_returning_the_wrong_shape_is_named() -> None:

@@ -14,14 +14,12 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from pursuit.config import ScenarioConfig
 from pursuit.env.metrics import json_ready
 from pursuit.errors import UsageError
 from pursuit.policies.draw import animate as write_animation
 from pursuit.policies.draw import plot_trajectories, save_figure
-from pursuit.policies.rollout import Trajectory, _label, rollout
+from pursuit.policies.rollout import Trajectory, _label, rollout, team_players
 
 __all__ = ["record_players", "render_players", "render_trajectory", "summary_line"]
 
@@ -42,12 +40,9 @@ def game(
     the two team players (scripted ones seeded from ``seed``; run folders loaded as
     :func:`pursuit.load_policy` with ``checkpoint``) and the scenario's label."""
     from pursuit.policies.evaluate import game_scenario
-    from pursuit.policies.policy import team_player
 
     config = game_scenario((pursuers, evaders), scenario, overrides)
-    rng_p, rng_e = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2))
-    pol_p = team_player(pursuers, "pursuer", config, rng_p, checkpoint)
-    pol_e = team_player(evaders, "evader", config, rng_e, checkpoint)
+    pol_p, pol_e = team_players(pursuers, evaders, config, seed, checkpoint)
     return config, pol_p, pol_e, _game_label((pursuers, evaders), scenario, overrides)
 
 

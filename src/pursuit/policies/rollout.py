@@ -25,7 +25,7 @@ from pursuit.env.vector import VecEnv
 from pursuit.errors import UsageError
 from pursuit.policies.scripted import TeamPolicy, joint_action
 
-__all__ = ["Trajectory", "rollout", "sensor_readings"]
+__all__ = ["Trajectory", "rollout", "sensor_readings", "team_players"]
 
 
 @dataclass(eq=False)
@@ -143,24 +143,32 @@ def _label(scenario: Any) -> str:
 
 def rollout(
     env_or_scenario: VecEnv | str | Path | ScenarioConfig,
-    pursuer_policy: TeamPolicy,
-    evader_policy: TeamPolicy,
+    pursuer_policy: TeamPolicy | Any,
+    evader_policy: TeamPolicy | Any,
     seed: int,
     max_steps: int | None = None,
     episode: int = 0,
+    checkpoint: str = "newest",
 ) -> Trajectory:
     """Play one episode from ``reset(seed)`` and record env 0 of the VecEnv.
 
-    A policy is anything with ``act(obs_team (E, n, D)) -> (E, n, 2)``. The recording stops
-    at the episode's end, or after ``max_steps`` steps (the metrics are then those of the
-    unfinished episode). Given a scenario, a VecEnv with one env is made for it, and
-    ``episode`` k starts where episode k of :func:`pursuit.evaluate` with the same seed does
-    (env k's stream); with a VecEnv given, ``episode`` must be 0.
+    Each player is what :func:`pursuit.evaluate` takes (see :mod:`pursuit.policies.policy`):
+    a run folder, a scripted name (seeded from ``seed``, as ``pursuit render`` seeds it), a
+    whole :class:`pursuit.Policy` (its team for that side) or anything with
+    ``act(obs_team (E, n, D)) -> (E, n, 2)``; a run folder loads as
+    :func:`pursuit.load_policy` with ``checkpoint``. The recording stops at the episode's
+    end, or after ``max_steps`` steps (the metrics are then those of the unfinished
+    episode). Given a scenario, a VecEnv with one env is made for it, and ``episode`` k
+    starts where episode k of :func:`pursuit.evaluate` with the same seed does (env k's
+    stream); with a VecEnv given, ``episode`` must be 0.
     """
     env = (
         env_or_scenario
         if isinstance(env_or_scenario, VecEnv)
         else VecEnv(load_scenario(env_or_scenario), num_envs=1, seed=seed)
+    )
+    pursuer_policy, evader_policy = team_players(
+        pursuer_policy, evader_policy, env.config, seed, checkpoint
     )
     limit = env.config.max_steps if max_steps is None else int(max_steps)
     if limit < 1:
@@ -211,6 +219,21 @@ def rollout(
             "pursuers": _policy_name(pursuer_policy),
             "evaders": _policy_name(evader_policy),
         },
+    )
+
+
+def team_players(
+    pursuers: Any, evaders: Any, config: ScenarioConfig, seed: int, checkpoint: str = "newest"
+) -> tuple[Any, Any]:
+    """The two team players of a recorded game, as :func:`pursuit.evaluate` resolves them
+    (:func:`pursuit.policies.policy.team_player`); scripted ones draw from two generators
+    spawned from ``seed``, pursuers first. A team player given passes through unchanged."""
+    from pursuit.policies.policy import team_player
+
+    rng_p, rng_e = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2))
+    return (
+        team_player(pursuers, "pursuer", config, rng_p, checkpoint),
+        team_player(evaders, "evader", config, rng_e, checkpoint),
     )
 
 
