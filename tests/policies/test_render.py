@@ -99,6 +99,39 @@ def test_npz_round_trip(traj: Trajectory, tmp_path: Path) -> None:
     assert back.scenario() == EXP3
 
 
+@pytest.mark.parametrize(
+    ("content", "extra"),
+    [
+        (b"hello\n", ""),
+        (b"", ""),
+        (b"PK\x03\x04 not a zip", ""),
+        (None, "(a single .npy array)"),
+        ({"x": np.zeros(2)}, "meta is not a file"),
+    ],
+    ids=["text", "empty", "bad-zip", "npy", "other-npz"],
+)
+def test_a_file_that_is_no_trajectory_is_named_without_pickle_advice(
+    tmp_path: Path, content, extra: str
+) -> None:
+    path = tmp_path / "x.txt"
+    if content is None:
+        np.save(tmp_path / "a.npy", np.zeros(3))
+        path = tmp_path / "a.npy"
+    elif isinstance(content, dict):
+        np.savez(tmp_path / "o.npz", **content)
+        path = tmp_path / "o.npz"
+    else:
+        path.write_bytes(content)
+    needle = f"{path}: not a trajectory .npz written by pursuit rollout or Trajectory.save"
+    for load in (Trajectory.load, lambda p: render_trajectory(p, tmp_path / "out")):
+        with pytest.raises(UsageError) as info:
+            load(path)
+        assert needle in str(info.value) and extra in str(info.value)
+        assert "pickle" not in str(info.value)
+    assert str(info.value).startswith(f"--trajectory {path}")
+    assert not (tmp_path / "out").exists()
+
+
 def test_figure_png_and_pdf(traj: Trajectory, tmp_path: Path) -> None:
     fig = plot_trajectories(traj, EXP3, title="exp3")
     assert isinstance(fig, Figure)

@@ -207,6 +207,20 @@ def test_cli_bad_input_exit_2(
     assert not (tmp_path / "x.html").exists()
 
 
+@pytest.mark.parametrize("command", ["replay", "render"])
+def test_cli_a_text_file_is_no_trajectory_and_gets_no_pickle_advice(
+    command: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    text = tmp_path / "x.txt"
+    text.write_text("hello\n")
+    out = tmp_path / ("x.html" if command == "replay" else "drawn")
+    assert main([command, "--trajectory", str(text), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"--trajectory {text}: not a trajectory .npz written by pursuit rollout" in err
+    assert "pickle" not in err and "Traceback" not in err
+    assert not out.exists()
+
+
 def test_cli_players_default_to_greedy_vs_flee_as_rollout_and_render(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

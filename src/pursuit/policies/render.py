@@ -160,8 +160,8 @@ def render_trajectory(
         raise UsageError(f"--trajectory {path}: no such file (record one with pursuit rollout)")
     try:
         traj = Trajectory.load(path)
-    except (OSError, ValueError, KeyError) as exc:
-        raise UsageError(f"--trajectory {path}: not a recorded trajectory ({exc})") from None
+    except UsageError as exc:
+        raise UsageError(f"--trajectory {exc}") from None
     return _draw(traj, Path(out), f"{path.stem}.png", f"{path.stem}.gif", animate)
 
 

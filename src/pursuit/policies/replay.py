@@ -266,7 +266,10 @@ def replay_players(
         missing = [str(p) for p in trajectories if not Path(p).is_file()]
         if missing:
             raise UsageError(f"--trajectory: no such file: {', '.join(missing)}")
-        trajs = [Trajectory.load(p) for p in trajectories]
+        try:
+            trajs = [Trajectory.load(p) for p in trajectories]
+        except UsageError as exc:
+            raise UsageError(f"--trajectory {exc}") from None
     else:
         trajs = record_episodes(
             "greedy" if pursuers is None else pursuers,

@@ -8,6 +8,7 @@
 from __future__ import annotations
 
 import json
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -95,18 +96,36 @@ class Trajectory:
     def load(cls, path: str | Path) -> Trajectory:
         """Read a file written by :meth:`save`. A file from before readings were recorded
         gets them recomputed from its states (noise-free: see :func:`sensor_readings`), and
-        ``info["readings"]`` says so."""
-        with np.load(Path(path), allow_pickle=False) as z:
-            meta = json.loads(str(z["meta"]))
-            arrays = {k: z[k] for k in cls._ARRAYS if k in z.files}
-        traj = cls(
-            **arrays,
-            metrics=meta["metrics"],
-            agent_names=tuple(meta["agent_names"]),
-            num_pursuers=meta["num_pursuers"],
-            config=meta["config"],
-            info=meta["info"],
-        )
+        ``info["readings"]`` says so. Any other file is a UsageError naming it."""
+        path = Path(path)
+        not_one = f"{path}: not a trajectory .npz written by pursuit rollout or Trajectory.save"
+        # Opened here, not by np.load, which leaves its file open when a "PK" file is no zip.
+        with open(path, "rb") as f:
+            try:
+                z = np.load(f, allow_pickle=False)
+            except (ValueError, EOFError, OSError, zipfile.BadZipFile):
+                # NumPy takes any file that is neither .npy nor .npz for a pickle and offers
+                # allow_pickle=True: wrong advice here, and unsafe.
+                raise UsageError(not_one) from None
+            if not isinstance(z, np.lib.npyio.NpzFile):
+                raise UsageError(f"{not_one} (a single .npy array)")
+            try:
+                with z:
+                    meta = json.loads(str(z["meta"]))
+                    arrays = {k: z[k] for k in cls._ARRAYS if k in z.files}
+            except (KeyError, ValueError, zipfile.BadZipFile) as exc:
+                raise UsageError(f"{not_one} ({type(exc).__name__}: {exc})") from None
+        try:
+            traj = cls(
+                **arrays,
+                metrics=meta["metrics"],
+                agent_names=tuple(meta["agent_names"]),
+                num_pursuers=meta["num_pursuers"],
+                config=meta["config"],
+                info=meta["info"],
+            )
+        except (KeyError, TypeError) as exc:
+            raise UsageError(f"{not_one} ({type(exc).__name__}: {exc})") from None
         if traj.readings is None and traj.config:
             traj.readings = sensor_readings(
                 traj.scenario(), traj.positions, traj.headings, traj.obstacles
