@@ -123,3 +123,16 @@ def test_a_player_returning_the_wrong_shape_is_named() -> None:
         pursuit.evaluate(Bad(), "flee", scenario="paper", episodes=2)
     with pytest.raises(UsageError, match="is not a player"):
         pursuit.evaluate(42, "flee", scenario="paper", episodes=2)
+
+
+def test_load_policy_refuses_a_wrong_run_dir_or_device_by_name(
+    policy: pursuit.Policy, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    with pytest.raises(UsageError, match=r"run_dir: 5 \(int\) is not a path; give a run folder"):
+        pursuit.load_policy(5)  # type: ignore[arg-type]
+    with pytest.raises(UsageError, match=r"device: 'gpu' is not a torch device; use cpu"):
+        pursuit.load_policy(policy.source, device="gpu")
+    monkeypatch.setattr("torch.cuda.is_available", lambda: False)
+    with pytest.raises(UsageError, match=r"device: 'cuda' but CUDA is not available here"):
+        pursuit.load_policy(policy.source, device="cuda")
+    assert pursuit.load_policy(str(policy.source), device="cpu").name == policy.name

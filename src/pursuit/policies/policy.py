@@ -174,8 +174,17 @@ def load_policy(run_dir: str | Path, device: str = "cpu", checkpoint: str = "new
     A newest checkpoint that does not verify (corrupt, truncated, of another format) is
     refused with a CheckpointError naming the file — never an older policy in silence. With
     ``checkpoint="auto"`` the newest checkpoint that verifies is loaded instead, with a
-    warning naming the damaged one and the one loaded.
+    warning naming the damaged one and the one loaded. ``run_dir`` is a path (str or
+    ``os.PathLike``) and ``device`` one this machine has, else a UsageError naming it.
     """
+    from pursuit.training.train import check_device
+
+    if not isinstance(run_dir, str | os.PathLike):
+        raise UsageError(
+            f"run_dir: {run_dir!r} ({type(run_dir).__name__}) is not a path; give a run "
+            "folder as a str or Path (the --run-dir of pursuit train)"
+        )
+    check_device(device, "device")
     if checkpoint not in CHECKPOINT_CHOICES:
         raise UsageError(unknown_name("checkpoint", checkpoint, CHECKPOINT_CHOICES))
     run_dir = Path(run_dir)
