@@ -259,3 +259,15 @@ def test_a_batch_says_when_mkl_is_not_strict(tmp_path: Path, monkeypatch, capsys
     monkeypatch.setattr(blas, "strict", lambda: True)
     train_batch(run, [(s, tmp_path / f"n{s}") for s in SEEDS[:2]], progress=False)
     assert "strict mode" not in capsys.readouterr().err
+
+
+def test_train_batch_refuses_what_is_no_run_config_and_a_resume_of_another_kind(
+    tmp_path: Path,
+) -> None:
+    members = [(0, tmp_path / "s0")]
+    with pytest.raises(pursuit.UsageError, match=r"run: 'smoke' \(str\) is not a RunConfig"):
+        train_batch("smoke", members, progress=False)  # type: ignore[arg-type]
+    run = load_run("smoke", overrides={"train": SMALL})
+    with pytest.raises(pursuit.UsageError, match=r"resume: 'yes' is not one of True, False"):
+        train_batch(run, members, resume="yes", progress=False)
+    assert not (tmp_path / "s0").exists()

@@ -283,3 +283,24 @@ def test_more_envs_than_episodes_is_refused_by_the_config() -> None:
     with pytest.raises(ConfigError, match=r"^train\.num_envs: 41 exceeds train\.episodes 40"):
         _run(num_envs=41)
     assert _run(num_envs=40).train.num_envs == 40
+
+
+@pytest.mark.parametrize(
+    ("run", "resume", "needle"),
+    [
+        ({"train": {"episodes": 40}}, False, "run: {'train': {'episodes': 40}} (dict) is not a"),
+        ("smoke", False, "run: 'smoke' (str) is not a RunConfig; train takes one from pursuit"),
+        (None, "yes", "resume: 'yes' is not one of True, False, 'auto'"),
+        (None, 1, "resume: 1 is not one of True, False, 'auto'"),
+        (None, "no", "resume: 'no' is not one of True, False, 'auto'"),
+    ],
+    ids=["dict", "preset-name", "yes", "one", "no"],
+)
+def test_train_refuses_what_is_no_run_config_and_a_resume_of_another_kind(
+    tmp_path: Path, run, resume, needle: str
+) -> None:
+    run = load_run("smoke", overrides={"train": SMALL}) if run is None else run
+    with pytest.raises(UsageError) as info:
+        train(run, tmp_path / "r", resume=resume, progress=False)
+    assert needle in str(info.value)
+    assert not (tmp_path / "r").exists()

@@ -55,6 +55,7 @@ from pursuit.training.train import (
     _say_note,
     _Speed,
     _TensorBoard,
+    check_train_args,
 )
 
 BATCH_FILE = "batch.json"
@@ -178,6 +179,7 @@ class BatchTrainer:
         batch_dir: Path | None = None,
         chunk: int | None = None,
     ) -> None:
+        check_train_args(run, resume, "train_batch")
         if not members:
             raise UsageError("--seeds: a batch needs at least one seed")
         self.run, self.progress, self.batch_dir = run, progress, batch_dir

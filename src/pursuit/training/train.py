@@ -63,6 +63,7 @@ __all__ = [
     "TrainResult",
     "Trainer",
     "check_device",
+    "check_train_args",
     "run_seconds",
     "schedule_note",
     "train",
@@ -119,6 +120,18 @@ def check_device(device: str, what: str = "train.device", here: bool = True) -> 
             )
     elif device == "mps" and not torch.backends.mps.is_available():
         raise UsageError(f"{what}: 'mps' but MPS is not available here; use cpu")
+
+
+def check_train_args(run: Any, resume: Any, what: str = "train") -> None:
+    """``run`` a :class:`RunConfig` and ``resume`` True, False or "auto", else a UsageError
+    naming the parameter, the value and what is accepted (before anything is written)."""
+    if not isinstance(run, RunConfig):
+        raise UsageError(
+            f"run: {run!r:.80} ({type(run).__name__}) is not a RunConfig; {what} takes one "
+            'from pursuit.config.run.load_run (e.g. load_run("smoke", overrides={...}))'
+        )
+    if not (resume is True or resume is False or (isinstance(resume, str) and resume == "auto")):
+        raise UsageError(f"resume: {resume!r} is not one of True, False, 'auto'")
 
 
 def schedule_note(run: RunConfig, episodes_now: int = 0) -> str | None:
@@ -216,6 +229,7 @@ class Trainer:
         progress: bool = True,
         resume_from: str | None = None,
     ) -> None:
+        check_train_args(run, resume)
         self.run, self.run_dir, self.progress = run, Path(run_dir), progress
         self.resume_from = resume_from  # a checkpoint name: resume from it, not the newest
         self.paths = RunPaths(self.run_dir)
