@@ -107,3 +107,18 @@ def test_the_first_use_of_uncompiled_kernels_says_so_once(tmp_path) -> None:
     note = "pursuit: compiling the environment kernels once"
     assert runs[0].stderr.count(note) == 1, runs[0].stderr
     assert note not in runs[1].stderr  # the cache is warm now
+
+
+@pytest.mark.parametrize(
+    ("config", "hint"),
+    [("paper", "make_vec_env('paper', num_envs=...)"), ({"max_steps": 3}, "load_scenario(")],
+    ids=["preset-name", "mapping"],
+)
+def test_vecenv_refuses_what_is_no_scenario_config_pointing_to_make_vec_env(
+    config, hint: str
+) -> None:
+    with pytest.raises(pursuit.ConfigError) as info:
+        pursuit.VecEnv(config)  # type: ignore[arg-type]
+    text = str(info.value)
+    assert text.startswith(f"config: {config!r} ({type(config).__name__}) is not a ScenarioConfig")
+    assert hint in text

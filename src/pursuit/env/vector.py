@@ -79,6 +79,14 @@ class VecEnv:
     """
 
     def __init__(self, config: ScenarioConfig, num_envs: int = 1, seed: int | None = 0) -> None:
+        if not isinstance(config, ScenarioConfig):
+            named = repr(config) if isinstance(config, str) else "scenario"
+            raise ConfigError(
+                "config",
+                f"{config!r:.80} ({type(config).__name__}) is not a ScenarioConfig; for a "
+                f"preset, TOML file or mapping use make_vec_env({named}, num_envs=...) or "
+                f"VecEnv(load_scenario({named}), ...)",
+            )
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)):
             raise ConfigError("num_envs", f"expected an integer, got {num_envs!r}")
         if not 1 <= num_envs <= MAX_ENVS:
