@@ -13,6 +13,7 @@ from pursuit.config.run import load_run
 from pursuit.errors import ActionError, UsageError
 from pursuit.pettingzoo import parallel_env
 from pursuit.policies.render import record_players, render_players
+from pursuit.policies.rollout import rollout
 from pursuit.training.train import train
 
 SMALL = {"episodes": 20, "num_envs": 10, "batch_size": 32, "buffer_size": 2000, "warmup": 200}
@@ -91,6 +92,26 @@ def test_render_and_rollout_accept_a_users_player(tmp_path: Path) -> None:
     assert rec["metrics"].is_file()
 
 
+def test_rollout_takes_every_kind_of_player_evaluate_takes(policy: pursuit.Policy) -> None:
+    """Scripted names, a run folder, a whole Policy and a team player, as evaluate does."""
+    named = rollout("paper", "greedy", "flee", seed=5, episode=2)
+    rows = pursuit.evaluate("greedy", "flee", "paper", episodes=3, seed=5).rows
+    assert named.info["pursuers"] == "greedy" and named.info["evaders"] == "flee"
+    assert named.metrics["capture_events"] == int(rows["capture_events"][2])
+    assert named.metrics["return_pursuers"] == pytest.approx(float(rows["return_pursuers"][2]))
+    games = [
+        rollout("paper", p, "flee", seed=0, max_steps=5)
+        for p in (policy.source, str(policy.source), policy, policy.team("pursuer"))
+    ]
+    for traj in games[1:]:
+        np.testing.assert_array_equal(traj.positions, games[0].positions)
+    assert games[0].info["pursuers"] == policy.team("pursuer").name
+    both = rollout("paper", policy, policy, seed=0, max_steps=5)
+    np.testing.assert_array_equal(both.positions, games[0].positions)  # its evaders: flee
+    with pytest.raises(UsageError, match="is not a player"):
+        rollout("paper", 42, "flee", seed=0)
+
+
 def test_a_player_returning_the_wrong_shape_is_named() -> None:
     class Bad:
         name = "bad"
@@ -102,3 +123,16 @@ def test_a_player_returning_the_wrong_shape_is_named() -> None:
         pursuit.evaluate(Bad(), "flee", scenario="paper", episodes=2)
     with pytest.raises(UsageError, match="is not a player"):
         pursuit.evaluate(42, "flee", scenario="paper", episodes=2)
+
+
+def test_load_policy_refuses_a_wrong_run_dir_or_device_by_name(
+    policy: pursuit.Policy, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    with pytest.raises(UsageError, match=r"run_dir: 5 \(int\) is not a path; give a run folder"):
+        pursuit.load_policy(5)  # type: ignore[arg-type]
+    with pytest.raises(UsageError, match=r"device: 'gpu' is not a torch device; use cpu"):
+        pursuit.load_policy(policy.source, device="gpu")
+    monkeypatch.setattr("torch.cuda.is_available", lambda: False)
+    with pytest.raises(UsageError, match=r"device: 'cuda' but CUDA is not available here"):
+        pursuit.load_policy(policy.source, device="cuda")
+    assert pursuit.load_policy(str(policy.source), device="cpu").name == policy.name

@@ -297,3 +297,15 @@ def test_numpy_seeds_are_seeds(tmp_path: Path) -> None:
         assert [m.seed for m in trainer.members] == [4] and type(trainer.members[0].seed) is int
     finally:
         trainer.close()
+
+
+def test_train_batch_refuses_what_is_no_run_config_and_a_resume_of_another_kind(
+    tmp_path: Path,
+) -> None:
+    members = [(0, tmp_path / "s0")]
+    with pytest.raises(pursuit.UsageError, match=r"run: 'smoke' \(str\) is not a RunConfig"):
+        train_batch("smoke", members, progress=False)  # type: ignore[arg-type]
+    run = load_run("smoke", overrides={"train": SMALL})
+    with pytest.raises(pursuit.UsageError, match=r"resume: 'yes' is not one of True, False"):
+        train_batch(run, members, resume="yes", progress=False)
+    assert not (tmp_path / "s0").exists()

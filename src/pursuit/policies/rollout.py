@@ -8,6 +8,7 @@
 from __future__ import annotations
 
 import json
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -25,7 +26,7 @@ from pursuit.env.vector import VecEnv
 from pursuit.errors import UsageError
 from pursuit.policies.scripted import TeamPolicy, joint_action
 
-__all__ = ["Trajectory", "rollout", "sensor_readings"]
+__all__ = ["Trajectory", "rollout", "sensor_readings", "team_players"]
 
 
 @dataclass(eq=False)
@@ -95,18 +96,36 @@ class Trajectory:
     def load(cls, path: str | Path) -> Trajectory:
         """Read a file written by :meth:`save`. A file from before readings were recorded
         gets them recomputed from its states (noise-free: see :func:`sensor_readings`), and
-        ``info["readings"]`` says so."""
-        with np.load(Path(path), allow_pickle=False) as z:
-            meta = json.loads(str(z["meta"]))
-            arrays = {k: z[k] for k in cls._ARRAYS if k in z.files}
-        traj = cls(
-            **arrays,
-            metrics=meta["metrics"],
-            agent_names=tuple(meta["agent_names"]),
-            num_pursuers=meta["num_pursuers"],
-            config=meta["config"],
-            info=meta["info"],
-        )
+        ``info["readings"]`` says so. Any other file is a UsageError naming it."""
+        path = Path(path)
+        not_one = f"{path}: not a trajectory .npz written by pursuit rollout or Trajectory.save"
+        # Opened here, not by np.load, which leaves its file open when a "PK" file is no zip.
+        with open(path, "rb") as f:
+            try:
+                z = np.load(f, allow_pickle=False)
+            except (ValueError, EOFError, OSError, zipfile.BadZipFile):
+                # NumPy takes any file that is neither .npy nor .npz for a pickle and offers
+                # allow_pickle=True: wrong advice here, and unsafe.
+                raise UsageError(not_one) from None
+            if not isinstance(z, np.lib.npyio.NpzFile):
+                raise UsageError(f"{not_one} (a single .npy array)")
+            try:
+                with z:
+                    meta = json.loads(str(z["meta"]))
+                    arrays = {k: z[k] for k in cls._ARRAYS if k in z.files}
+            except (KeyError, ValueError, zipfile.BadZipFile) as exc:
+                raise UsageError(f"{not_one} ({type(exc).__name__}: {exc})") from None
+        try:
+            traj = cls(
+                **arrays,
+                metrics=meta["metrics"],
+                agent_names=tuple(meta["agent_names"]),
+                num_pursuers=meta["num_pursuers"],
+                config=meta["config"],
+                info=meta["info"],
+            )
+        except (KeyError, TypeError) as exc:
+            raise UsageError(f"{not_one} ({type(exc).__name__}: {exc})") from None
         if traj.readings is None and traj.config:
             traj.readings = sensor_readings(
                 traj.scenario(), traj.positions, traj.headings, traj.obstacles
@@ -143,24 +162,32 @@ def _label(scenario: Any) -> str:
 
 def rollout(
     env_or_scenario: VecEnv | str | Path | ScenarioConfig,
-    pursuer_policy: TeamPolicy,
-    evader_policy: TeamPolicy,
+    pursuer_policy: TeamPolicy | Any,
+    evader_policy: TeamPolicy | Any,
     seed: int,
     max_steps: int | None = None,
     episode: int = 0,
+    checkpoint: str = "newest",
 ) -> Trajectory:
     """Play one episode from ``reset(seed)`` and record env 0 of the VecEnv.
 
-    A policy is anything with ``act(obs_team (E, n, D)) -> (E, n, 2)``. The recording stops
-    at the episode's end, or after ``max_steps`` steps (the metrics are then those of the
-    unfinished episode). Given a scenario, a VecEnv with one env is made for it, and
-    ``episode`` k starts where episode k of :func:`pursuit.evaluate` with the same seed does
-    (env k's stream); with a VecEnv given, ``episode`` must be 0.
+    Each player is what :func:`pursuit.evaluate` takes (see :mod:`pursuit.policies.policy`):
+    a run folder, a scripted name (seeded from ``seed``, as ``pursuit render`` seeds it), a
+    whole :class:`pursuit.Policy` (its team for that side) or anything with
+    ``act(obs_team (E, n, D)) -> (E, n, 2)``; a run folder loads as
+    :func:`pursuit.load_policy` with ``checkpoint``. The recording stops at the episode's
+    end, or after ``max_steps`` steps (the metrics are then those of the unfinished
+    episode). Given a scenario, a VecEnv with one env is made for it, and ``episode`` k
+    starts where episode k of :func:`pursuit.evaluate` with the same seed does (env k's
+    stream); with a VecEnv given, ``episode`` must be 0.
     """
     env = (
         env_or_scenario
         if isinstance(env_or_scenario, VecEnv)
         else VecEnv(load_scenario(env_or_scenario), num_envs=1, seed=seed)
+    )
+    pursuer_policy, evader_policy = team_players(
+        pursuer_policy, evader_policy, env.config, seed, checkpoint
     )
     limit = env.config.max_steps if max_steps is None else int(max_steps)
     if limit < 1:
@@ -211,6 +238,21 @@ def rollout(
             "pursuers": _policy_name(pursuer_policy),
             "evaders": _policy_name(evader_policy),
         },
+    )
+
+
+def team_players(
+    pursuers: Any, evaders: Any, config: ScenarioConfig, seed: int, checkpoint: str = "newest"
+) -> tuple[Any, Any]:
+    """The two team players of a recorded game, as :func:`pursuit.evaluate` resolves them
+    (:func:`pursuit.policies.policy.team_player`); scripted ones draw from two generators
+    spawned from ``seed``, pursuers first. A team player given passes through unchanged."""
+    from pursuit.policies.policy import team_player
+
+    rng_p, rng_e = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2))
+    return (
+        team_player(pursuers, "pursuer", config, rng_p, checkpoint),
+        team_player(evaders, "evader", config, rng_e, checkpoint),
     )
 
 
