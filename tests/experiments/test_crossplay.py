@@ -277,3 +277,11 @@ def test_a_group_is_seeds_of_one_experiment(trained_runs, tmp_path: Path, capsys
         ["robustness", "--runs", str(s0), str(longer), "--side", "pursuers", *tail, str(rb)]
     )
     assert code == 2 and "train.episodes" in capsys.readouterr().err
+
+
+def test_one_player_given_alone_is_one_player_and_the_seed_is_checked() -> None:
+    """A str where a list goes was walked letter by letter ("--pursuers: 'g' is unknown")."""
+    df = evaluate_crossplay("greedy", Path("flee"), episodes=4)
+    assert list(zip(df["pursuers"], df["evaders"])) == [("greedy", "flee")]
+    with pytest.raises(UsageError, match=r"^seed: -1 is not an integer in \[0, "):
+        evaluate_crossplay(["greedy"], ["flee"], episodes=4, seed=-1)

@@ -38,6 +38,7 @@ from pursuit.experiments.players import (
 )
 from pursuit.experiments.stats import fmt_ci, mean_intervals
 from pursuit.policies.evaluate import check_episodes
+from pursuit.seeding import check_seed
 
 #: Columns of ``crossplay.csv``, in file order.
 COLUMNS = (
@@ -87,6 +88,7 @@ def evaluate_crossplay(
 
     episodes = check_episodes(episodes, name="--episodes")
     check_workers(workers)
+    seed = check_seed(seed)
     ps = contenders(pursuers, "pursuer", "--pursuers", checkpoint)
     es = contenders(evaders, "evader", "--evaders", checkpoint)
     check_seeds(ps, "--pursuers")

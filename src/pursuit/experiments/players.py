@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import os
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -134,7 +135,10 @@ def contender(spec: str | Path, team: str, flag: str, checkpoint: str = "newest"
 def contenders(
     specs: Sequence[str | Path], team: str, flag: str, checkpoint: str = "newest"
 ) -> list[Contender]:
-    """:func:`contender` of each spec, duplicates dropped; an empty list is a UsageError."""
+    """:func:`contender` of each spec, duplicates dropped; an empty list is a UsageError. One
+    spec given alone (a str or Path, not in a list) is one player, not its letters."""
+    if isinstance(specs, (str, os.PathLike)):
+        specs = [specs]
     if not specs:
         raise UsageError(f"{flag}: no players given (run folders or {', '.join(SCRIPTED)})")
     return [contender(s, team, flag, checkpoint) for s in dict.fromkeys(str(s) for s in specs)]

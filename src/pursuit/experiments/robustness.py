@@ -40,6 +40,7 @@ from pursuit.experiments.players import (
 )
 from pursuit.policies.evaluate import check_episodes
 from pursuit.policies.perturb import ATTACKS, PGD_KINDS, Perturbation, WhiteBox, generators
+from pursuit.seeding import check_seed
 
 Family = Literal[
     "obs_noise", "ray_noise", "ray_dropout", "action_noise", "attack_sample", "attack_pgd", "shift"
@@ -248,6 +249,7 @@ def evaluate_robustness(
         raise UsageError(f"--side: {side!r} is not one of pursuers, evaders")
     episodes = check_episodes(episodes, name="--episodes")
     check_workers(workers)
+    seed = check_seed(seed)
     team = SIDES[side]
     other = "evader" if team == "pursuer" else "pursuer"
     victims = contenders(runs, team, "--runs", checkpoint)
