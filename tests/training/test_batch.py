@@ -274,7 +274,7 @@ def test_a_batch_says_when_mkl_is_not_strict(tmp_path: Path, monkeypatch, capsys
         ([(-1, "a")], "members[0]: seed: -1 is not an integer in [0, 9223372036854775807]"),
         ([(True, "a")], "members[0]: seed: True is not an integer"),
         ([(0, "a"), (1,)], "members[1]: (1,) is not a (seed, run folder) pair"),
-        ([(0, 5)], "members[0]: folder 5 is not a path"),
+        ([(0, 5)], "members[0]: folder: 5 (int) is not a path"),
     ],
 )
 def test_a_bad_member_list_is_refused_before_anything_is_written(

@@ -304,3 +304,14 @@ def test_train_refuses_what_is_no_run_config_and_a_resume_of_another_kind(
         train(run, tmp_path / "r", resume=resume, progress=False)
     assert needle in str(info.value)
     assert not (tmp_path / "r").exists()
+
+
+def test_train_refuses_a_run_dir_that_is_no_path(tmp_path: Path) -> None:
+    """``train(run, 5)`` was pathlib's TypeError; load_policy words it the same way."""
+    import pursuit
+
+    run = load_run("smoke", overrides={"train": SMALL})
+    with pytest.raises(UsageError, match=r"^run_dir: 5 \(int\) is not a path; give a run"):
+        train(run, 5, progress=False)  # type: ignore[arg-type]
+    with pytest.raises(UsageError, match=r"^run_dir: 5 \(int\) is not a path; give a run"):
+        pursuit.load_policy(5)  # type: ignore[arg-type]

@@ -177,13 +177,9 @@ def load_policy(run_dir: str | Path, device: str = "cpu", checkpoint: str = "new
     warning naming the damaged one and the one loaded. ``run_dir`` is a path (str or
     ``os.PathLike``) and ``device`` one this machine has, else a UsageError naming it.
     """
-    from pursuit.training.train import check_device
+    from pursuit.training.train import check_device, check_run_dir
 
-    if not isinstance(run_dir, str | os.PathLike):
-        raise UsageError(
-            f"run_dir: {run_dir!r} ({type(run_dir).__name__}) is not a path; give a run "
-            "folder as a str or Path (the --run-dir of pursuit train)"
-        )
+    check_run_dir(run_dir)
     check_device(device, "device")
     if checkpoint not in CHECKPOINT_CHOICES:
         raise UsageError(unknown_name("checkpoint", checkpoint, CHECKPOINT_CHOICES))

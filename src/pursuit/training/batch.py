@@ -55,6 +55,7 @@ from pursuit.training.train import (
     _say_note,
     _Speed,
     _TensorBoard,
+    check_run_dir,
     check_train_args,
 )
 
@@ -171,10 +172,8 @@ def check_members(members: Sequence[tuple[int, Path]]) -> list[tuple[int, Path]]
     for k, member in enumerate(members):
         if isinstance(member, (str, bytes)) or not isinstance(member, Sequence) or len(member) != 2:
             raise UsageError(f"members[{k}]: {member!r} is not a (seed, run folder) pair")
-        seed, folder = check_seed(member[0], f"members[{k}]: seed"), member[1]
-        if not isinstance(folder, (str, os.PathLike)):
-            raise UsageError(f"members[{k}]: folder {folder!r} is not a path (str or Path)")
-        out.append((seed, Path(folder)))
+        seed = check_seed(member[0], f"members[{k}]: seed")
+        out.append((seed, check_run_dir(member[1], f"members[{k}]: folder")))
     seeds = [s for s, _ in out]
     dup = sorted({s for s in seeds if seeds.count(s) > 1})
     if dup:

@@ -122,6 +122,17 @@ def check_device(device: str, what: str = "train.device", here: bool = True) -> 
         raise UsageError(f"{what}: 'mps' but MPS is not available here; use cpu")
 
 
+def check_run_dir(run_dir: Any, name: str = "run_dir") -> Path:
+    """``run_dir`` as a Path if it is one (a str or ``os.PathLike``), else a UsageError
+    naming ``name``, the value and what is accepted."""
+    if not isinstance(run_dir, str | os.PathLike):
+        raise UsageError(
+            f"{name}: {run_dir!r} ({type(run_dir).__name__}) is not a path; give a run "
+            "folder as a str or Path (the --run-dir of pursuit train)"
+        )
+    return Path(run_dir)
+
+
 def check_train_args(run: Any, resume: Any, what: str = "train") -> None:
     """``run`` a :class:`RunConfig` and ``resume`` True, False or "auto", else a UsageError
     naming the parameter, the value and what is accepted (before anything is written)."""
@@ -230,7 +241,7 @@ class Trainer:
         resume_from: str | None = None,
     ) -> None:
         check_train_args(run, resume)
-        self.run, self.run_dir, self.progress = run, Path(run_dir), progress
+        self.run, self.run_dir, self.progress = run, check_run_dir(run_dir), progress
         self.resume_from = resume_from  # a checkpoint name: resume from it, not the newest
         self.paths = RunPaths(self.run_dir)
         check_resumable(self.run_dir, bool(resume))
