@@ -28,13 +28,15 @@ from pursuit.errors import UsageError
 MAX_SEED = 2**63 - 1
 
 
-def check_seed(value: Any, name: str = "seed") -> int:
-    """``value`` as a seed: a Python or NumPy integer (not a bool) in [0, :data:`MAX_SEED`],
-    returned as an int; anything else is a UsageError naming ``name``, the value and the
-    range (a float is not truncated, a string not parsed)."""
+def check_seed(value: Any, name: str = "seed", most: int | None = MAX_SEED) -> int:
+    """``value`` as a seed: a Python or NumPy integer (not a bool) in [0, ``most``]
+    (``None``: any size, as ``numpy.random.SeedSequence`` takes), returned as an int;
+    anything else is a UsageError naming ``name``, the value and the range (a float is not
+    truncated, a string not parsed)."""
     seed = as_int(value)
-    if seed is None or not 0 <= seed <= MAX_SEED:
-        raise UsageError(f"{name}: {value!r} is not an integer in [0, {MAX_SEED}]")
+    if seed is None or seed < 0 or (most is not None and seed > most):
+        allowed = "a non-negative integer" if most is None else f"an integer in [0, {most}]"
+        raise UsageError(f"{name}: {value!r} is not {allowed}")
     return seed
 
 

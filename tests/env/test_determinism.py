@@ -129,3 +129,14 @@ def test_env_keys_accept_any_seed_sequence_entropy():
     big = env_keys(2**70, 16)
     assert np.intersect1d(big, env_keys(2**70 + 1, 16)).size == 0
     assert np.intersect1d(big, env_keys(2**70 - 2**64, 16)).size == 0  # no 64-bit wrap
+
+
+def test_env_keys_refuse_what_is_no_seed_or_episode():
+    from pursuit.errors import UsageError
+
+    with pytest.raises(UsageError, match=r"^seed: -1 is not a non-negative integer"):
+        env_keys(-1, 4)
+    with pytest.raises(UsageError, match=r"^seed: 1.5 is not a non-negative integer"):
+        env_keys(1.5, 4)  # not truncated to 1
+    with pytest.raises(UsageError, match=r"^episode: -2 is not an integer in \[0, "):
+        env_keys(0, 4, first=-2)

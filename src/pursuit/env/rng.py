@@ -34,13 +34,14 @@ def _mix_np(z: np.ndarray) -> np.ndarray:
 def env_keys(seed: int, num_envs: int, first: int = 0) -> np.ndarray:
     """(num_envs,) uint64 initial stream states for envs ``first … first + num_envs - 1``.
 
-    Key ``i`` depends only on ``seed`` and ``i``, never on ``num_envs``; env ``i`` of an
-    evaluation is its episode ``i``, so a bad ``first`` is named as the episode.
+    Key ``i`` depends only on ``seed`` (any non-negative integer: SeedSequence entropy) and
+    ``i``, never on ``num_envs``; env ``i`` of an evaluation is its episode ``i``, so a bad
+    ``first`` is named as the episode.
     """
     from pursuit.seeding import check_seed
 
     first = check_seed(first, "episode")
-    base = np.random.SeedSequence(check_seed(seed)).generate_state(2, np.uint64)
+    base = np.random.SeedSequence(check_seed(seed, most=None)).generate_state(2, np.uint64)
     idx = np.arange(first, first + num_envs, dtype=np.uint64)
     with np.errstate(over="ignore"):
         return _mix_np(base[0] ^ _mix_np(idx * _GOLDEN + base[1]))
