@@ -30,6 +30,7 @@ FILES = [
 SECTIONS = ("## Claims", "## Robustness", "## Cross-play", "## Ablation", "## Readings")
 
 
+@pytest.mark.slow  # ~105 s: the whole grid at smoke scale, twice; CI runs it (make test-slow)
 def test_reproduce_all_smoke_end_to_end_and_resume(tmp_path: Path) -> None:
     out = tmp_path / "repro"
     assert (

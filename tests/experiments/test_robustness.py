@@ -442,6 +442,7 @@ def test_perturbation_streams_are_common_random_numbers() -> None:
 
 
 # --------------------------------------------------------------------------- in a reproduction
+@pytest.mark.slow  # ~65 s of training and evaluation; CI runs it (make test-slow)
 def test_a_reproduction_evaluates_only_its_new_and_retrained_runs(
     as_reproduction, tmp_path, monkeypatch
 ) -> None:
