@@ -141,8 +141,9 @@ def _coerce(path: str, value: Any, tp: Any, bound: Bound | None) -> Any:
         return value
     if tp is int:
         # NumPy scalars count (stored as a plain int); bools (np.bool_ too) do not.
-        if as_int(value) is not None:
-            value = as_int(value)
+        n = as_int(value)
+        if n is not None:
+            value = n
         elif isinstance(value, (float, np.floating)) and float(value).is_integer():
             value = int(value)
         else:

@@ -248,8 +248,10 @@ def team_players(
     (:func:`pursuit.policies.policy.team_player`); scripted ones draw from two generators
     spawned from ``seed``, pursuers first. A team player given passes through unchanged."""
     from pursuit.policies.policy import team_player
+    from pursuit.seeding import check_seed
 
-    rng_p, rng_e = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2))
+    spawned = np.random.SeedSequence(check_seed(seed)).spawn(2)
+    rng_p, rng_e = (np.random.default_rng(s) for s in spawned)
     return (
         team_player(pursuers, "pursuer", config, rng_p, checkpoint),
         team_player(evaders, "evader", config, rng_e, checkpoint),
