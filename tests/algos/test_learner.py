@@ -10,6 +10,7 @@ scaling switched off; the adversarial step's sign flipped in its one implementat
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -71,7 +72,10 @@ def _brute_force_attack(lrn: Learner, obs: dict[str, np.ndarray], gen: torch.Gen
             for c in range(len(cands)):
                 joint = clean.clone()
                 joint[:, i] = acts[c]
-                z = torch.cat([x, joint.reshape(e, -1)], 1).expand(n, -1, -1)
+                if team.spec.view == "joint":
+                    z = torch.cat([x, joint.reshape(e, -1)], 1).expand(n, -1, -1)
+                else:  # critic k: its own observation and (candidate) action
+                    z = torch.cat([s[t][:, k], acts[c]], 1).expand(n, -1, -1)
                 scores.append(team.critic_target(z)[k, :, 0])
             best = torch.stack(scores).argmin(0)  # (E,)
             out[:, i] = acts[best, torch.arange(e)]
@@ -98,6 +102,23 @@ def test_state_attack_acts_on_the_lowest_target_q_candidate_with_clean_others(
     # learner that dropped it from the candidates fails above), and moves the others.
     moved = (np.abs(got - lrn.act(obs)).max(axis=-1) > 1e-6).mean()
     assert 0.2 < moved < 0.8 if candidates == 1 else moved > 0.9
+
+
+def test_state_attack_scores_with_a_local_critic_too() -> None:
+    """A variant of IMDDPG's own-view critics with Algorithm 1's acting (none is registered,
+    but a row of the variants table may combine them): each critic scores its agent's own
+    (true) observation with the candidate's action."""
+    lrn = _learner("imddpg", "imddpg", exploration_std=0.0, attack_std=0.3)
+    for team in lrn.teams.values():
+        team.spec = replace(team.spec, acting="state_attack")
+    obs = _obs(lrn)
+    gen = torch.Generator().manual_seed(0)
+    gen.set_state(lrn.attack_gen.get_state())
+    with torch.no_grad():
+        expect = _brute_force_attack(lrn, obs, gen)
+        got = lrn.act(obs, explore=True)
+    np.testing.assert_allclose(got, expect.numpy(), rtol=0, atol=1e-5)
+    assert (np.abs(got - lrn.act(obs)).max(axis=-1) > 1e-6).mean() > 0.9
 
 
 def test_acting_scales_observations_as_documented() -> None:

@@ -27,7 +27,7 @@ from torch import nn
 from pursuit.algos.autograd import AutogradRound
 from pursuit.algos.capabilities import choose_round
 from pursuit.algos.fused import FusedRound
-from pursuit.algos.networks import BatchedMLP, NetSpec, clip_grads_, soft_update_
+from pursuit.algos.networks import BatchedMLP, NetSpec, affine, clip_grads_, soft_update_
 from pursuit.algos.perturbations import member_randn, perturbation_eps, state_attack
 from pursuit.algos.rounds import GroupRound, RoundInputs
 from pursuit.algos.variants import VARIANTS, AlgoSpec
@@ -148,13 +148,15 @@ def _step(opt: Any, params: list[torch.Tensor], grads: list[torch.Tensor]) -> No
 @dataclass(frozen=True)
 class ActingTeam:
     """What training-time acting reads of one learned team, over K members: its variant,
-    its agents' global indices ``idx`` (n,), and its actor and target critic as functions of
-    (K·n, M, ·) inputs, member-major (member k's agents are rows k·n … (k+1)·n − 1)."""
+    its agents' global indices ``idx`` (n,), its actor as a function of (K·n, M, ·) inputs,
+    and its target critics' network ``critic_net`` with a function returning their tensors
+    (read at each call), member-major (member k's agents are rows k·n … (k+1)·n − 1)."""
 
     spec: AlgoSpec
     idx: torch.Tensor
     actor: Callable[[torch.Tensor], torch.Tensor]  # → (K·n, M, 2) actions
-    critic_target: Callable[[torch.Tensor], torch.Tensor]  # → (K·n, M, 1)
+    critic_net: NetSpec
+    critic_target: Callable[[], Sequence[torch.Tensor]]  # [W_1 (K·n, H, in), b_1 (K·n, H), …]
 
 
 def _candidate_q(
@@ -163,20 +165,32 @@ def _candidate_q(
     """Algorithm 1's scoring for K members' copies of a team: ``q_fn(cand_act (K·n, C, E, 2),
     C)`` → the target critics' Q (K·n, C, E) of each member's true joint observation with
     agent i's action replaced by its candidate's and every other action at its clean value.
-    s_team (K, E, n, D), x (K, E, Dx) and clean (K, E, N, 2) as :func:`explore_actions`."""
+    s_team (K, E, n, D), x (K, E, Dx) and clean (K, E, N, 2) as :func:`explore_actions`.
+
+    The candidates differ only in critic i's own action, so its first layer is computed once
+    per game on the input with that slot at 0, and each candidate adds its two columns'
+    share (two elementwise multiply-adds): C times fewer first-layer products and no
+    C-fold copy of the joint observation."""
     k, e, n = s_team.shape[0], s_team.shape[1], s_team.shape[2]
     idx = team.idx.repeat(k)
+    A = clean.unsqueeze(1).expand(-1, n, -1, -1, -1).reshape(k * n, e, -1, 2)
+    A = with_own(A, torch.zeros(k * n, e, 2, dtype=clean.dtype, device=clean.device), idx)
+    if team.spec.view == "joint":  # every critic reads its member's whole x
+        xs = x.unsqueeze(1).expand(-1, n, -1, -1).reshape(k * n, e, -1)
+        inp, col = joint_input(xs, A), x.shape[-1] + 2 * idx  # own action's first column
+    else:  # (E, K·n, D): each critic its own observation
+        own = s_team.transpose(0, 1).reshape(e, k * n, -1)
+        inp, col = local_input(own, A, idx), torch.full_like(idx, s_team.shape[-1])
 
     def q_fn(cand_act: torch.Tensor, c: int) -> torch.Tensor:
-        A = clean.repeat(1, c, 1, 1).unsqueeze(1).expand(-1, n, -1, -1, -1)
-        A = with_own(A.reshape(k * n, c * e, -1, 2), cand_act.reshape(k * n, c * e, 2), idx)
-        if team.spec.view == "joint":  # every critic reads its member's whole x
-            xs = x.repeat(1, c, 1).unsqueeze(1).expand(-1, n, -1, -1)
-            inp = joint_input(xs.reshape(k * n, c * e, -1), A)
-        else:  # (C·E, K·n, D): each critic its own observation
-            own = s_team.repeat(1, c, 1, 1).transpose(0, 1).reshape(c * e, k * n, -1)
-            inp = local_input(own, A, idx)
-        return team.critic_target(inp).reshape(k * n, c, e)
+        params = team.critic_target()
+        w, b = params[0], params[1]  # (K·n, H, in), (K·n, H)
+        base = affine(w, b, inp).unsqueeze(1)  # (K·n, 1, E, H)
+        cols = w.gather(2, torch.stack([col, col + 1], 1)[:, None].expand(-1, w.shape[1], -1))
+        wx, wy = cols[:, None, None, :, 0], cols[:, None, None, :, 1]  # (K·n, 1, 1, H)
+        h = torch.addcmul(base, cand_act[..., 0:1], wx).addcmul_(cand_act[..., 1:2], wy)
+        q = team.critic_net.apply(params, h.reshape(k * n, c * e, -1), affine_done=True)
+        return q.reshape(k * n, c, e)
 
     return q_fn
 
@@ -384,7 +398,9 @@ class Learner:
         """Training-time actions (E, N, 2) from the clean ones ``clean`` (E, N, 2) at the scaled
         observations ``s`` {team: (E, n, D)}: :func:`explore_actions` for this one learner."""
         teams = {
-            t: ActingTeam(team.spec, team.idx, team.actor, team.critic_target)
+            t: ActingTeam(
+                team.spec, team.idx, team.actor, team.critic_target.spec, team.critic_target.tensors
+            )
             for t, team in self.teams.items()
         }
         out = explore_actions(

@@ -40,19 +40,16 @@ class NetSpec:
     def num_layers(self) -> int:
         return len(self.sizes) - 1
 
-    def apply(self, params: Sequence[torch.Tensor], x: torch.Tensor) -> torch.Tensor:
-        """(N, B, in) → (N, B, out), the output layer's pre-activation."""
+    def apply(
+        self, params: Sequence[torch.Tensor], x: torch.Tensor, affine_done: bool = False
+    ) -> torch.Tensor:
+        """(N, B, in) → (N, B, out), the output layer's pre-activation. With ``affine_done``,
+        ``x`` (N, B, sizes[1]) is the first layer's affine output, computed by the caller."""
         act = ACTIVATIONS[self.activation]
         k = 0
         for layer in range(self.num_layers):
-            w, b = params[k], params[k + 1]
-            if w.shape[1] == 1:  # one output (a critic's Q): a product and a sum per row.
-                # As a (B, in) × (in, 1) matmul, torch's rounding of it and of its weight
-                # gradient depends on how many agents are batched (a matrix-vector path);
-                # a member of a stack must compute as it does alone.
-                x = (x * w).sum(-1, keepdim=True) + b.unsqueeze(1)
-            else:
-                x = torch.baddbmm(b.unsqueeze(1), x, w.transpose(1, 2))
+            if not (affine_done and layer == 0):
+                x = affine(params[k], params[k + 1], x)
             k += 2
             if layer < self.num_layers - 1:
                 if self.layer_norm:
@@ -62,6 +59,16 @@ class NetSpec:
                     k += 2
                 x = act(x)
         return x
+
+
+def affine(w: torch.Tensor, b: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+    """N affine maps: x (N, B, in), w (N, out, in), b (N, out) → (N, B, out)."""
+    if w.shape[1] == 1:  # one output (a critic's Q): a product and a sum per row.
+        # As a (B, in) × (in, 1) matmul, torch's rounding of it and of its weight gradient
+        # depends on how many agents are batched (a matrix-vector path); a member of a
+        # stack must compute as it does alone.
+        return (x * w).sum(-1, keepdim=True) + b.unsqueeze(1)
+    return torch.baddbmm(b.unsqueeze(1), x, w.transpose(1, 2))
 
 
 class BatchedLinear(nn.Module):

@@ -133,11 +133,8 @@ class MemberStack:
         def actor(x: torch.Tensor) -> torch.Tensor:
             return torch.tanh(g.actor_spec.apply(rows(g.actor), x))
 
-        def critic_target(x: torch.Tensor) -> torch.Tensor:
-            return g.critic_spec.apply(rows(g.critic_target), x)
-
         team = self.members[0].teams[t]
-        return ActingTeam(team.spec, team.idx, actor, critic_target)
+        return ActingTeam(team.spec, team.idx, actor, g.critic_spec, lambda: rows(g.critic_target))
 
     def _chunk(self, sg: GroupRound, k0: int, k1: int) -> GroupRound:
         """Members k0 … k1 − 1 of the stacked group ``sg``, as a group of their own (views)."""
