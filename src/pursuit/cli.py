@@ -518,10 +518,10 @@ def _add_replay_parser(sub: Any) -> None:
 
 
 def _cmd_robustness(args: argparse.Namespace) -> int:
-    from pursuit.experiments.robustness import evaluate_robustness, load_robustness
+    from pursuit.experiments.robustness import evaluate_robustness, load_robustness, split_overrides
     from pursuit.experiments.robustness_view import write_robustness
 
-    overrides = parse_overrides(args.set)
+    overrides, scenario_overrides = split_overrides(parse_overrides(args.set))
     if args.families is not None:
         overrides["families"] = [f.strip() for f in args.families.split(",") if f.strip()]
     cfg = load_robustness(args.config, overrides)
@@ -537,6 +537,7 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
         log=lambda msg: print(f"pursuit: note: {msg}", file=sys.stderr),
         workers=args.workers,
         checkpoint=args.checkpoint,
+        overrides=scenario_overrides,
     )
     paths = write_robustness(df, Path(args.out))
     print(f"robustness: {len(df)} rows ({df['run'].nunique()} runs) written to:")
@@ -600,7 +601,8 @@ def _add_robustness_parsers(sub: Any) -> None:
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="override of the [robustness] table, e.g. --set obs_noise=[0,0.5]",
+        help="override of the [robustness] table (--set obs_noise=[0,0.5]) or of the "
+        "scenario (--set num_obstacles=3, --set scenario=exp3)",
     )
     p.add_argument("--scenario", help="scenario preset or TOML (default: the runs' own)")
     p.add_argument("--out", required=True, help="output folder")

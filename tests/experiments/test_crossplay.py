@@ -285,3 +285,25 @@ def test_one_player_given_alone_is_one_player_and_the_seed_is_checked() -> None:
     assert list(zip(df["pursuers"], df["evaders"])) == [("greedy", "flee")]
     with pytest.raises(UsageError, match=r"^seed: -1 is not an integer in \[0, "):
         evaluate_crossplay(["greedy"], ["flee"], episodes=4, seed=-1)
+
+
+@pytest.mark.parametrize(
+    ("given", "same_as"),
+    [
+        (["--set", "scenario=exp3"], ["--scenario", "exp3"]),
+        (["--set", "scenario.num_obstacles=3"], ["--set", "num_obstacles=3"]),
+    ],
+)
+def test_set_takes_scenario_keys_of_either_spelling(given, same_as, tmp_path, capsys) -> None:
+    """``--set scenario=PRESET`` and ``scenario.KEY`` mean what they mean in every command
+    (this once crashed with a TypeError): the same rows as the other spelling, and rows
+    unlike the paper scenario's."""
+    rows = {}
+    for name, extra in (("given", given), ("same", same_as), ("paper", [])):
+        out = tmp_path / name
+        args = ["--pursuers", "greedy", "--evaders", "flee", "--episodes", "6", *extra]
+        assert main(["crossplay", *args, "--out", str(out), "--no-progress"]) == 0
+        rows[name] = pd.read_csv(out / "crossplay.csv")
+    pd.testing.assert_frame_equal(rows["given"], rows["same"])
+    assert not rows["given"].equals(rows["paper"])
+    capsys.readouterr()

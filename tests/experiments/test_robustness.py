@@ -387,6 +387,9 @@ def test_cli_writes_the_outputs_and_says_where(trained_runs, tmp_path: Path, cap
         (["--set", "shift={num_obstacles=[-2]}"], "robustness.shift.num_obstacles[0]"),
         (["--opponent", "fleee"], "--opponent: 'fleee' is unknown; did you mean 'flee'?"),
         (["--workers", "0"], "--workers: 0 out of range; allowed [1, 1024]"),
+        (["--set", "obs_nosie=[0]"], "obs_nosie: unknown key; did you mean 'obs_noise'?"),
+        (["--set", "num_obstacels=3"], "did you mean 'num_obstacles'?"),
+        (["--scenario", "paper", "--set", "scenario=exp3"], "name two scenarios"),
     ],
 )
 def test_cli_bad_input_exits_2_naming_it(trained_runs, tmp_path, capsys, args, message) -> None:
@@ -397,6 +400,32 @@ def test_cli_bad_input_exits_2_naming_it(trained_runs, tmp_path, capsys, args, m
     assert code == 2, err
     assert message in err
     assert "Traceback" not in err
+
+
+@pytest.mark.parametrize(
+    ("given", "same_as"),
+    [
+        (["--set", "scenario=exp3"], ["--scenario", "exp3"]),
+        (["--set", "scenario.num_obstacles=3"], ["--set", "num_obstacles=3"]),
+    ],
+)
+def test_cli_set_takes_scenario_keys_too(given, same_as, tmp_path: Path, capsys) -> None:
+    """``--set`` takes a scenario key (either spelling) or a preset beside the
+    ``[robustness]`` table's keys, as in every command: the same rows as the other
+    spelling, unlike the paper scenario's."""
+    rows = {}
+    for name, extra in (("given", given), ("same", same_as), ("paper", [])):
+        out = tmp_path / name
+        code, _, err = _cli(
+            capsys, "--runs", "greedy", "--opponent", "flee", "--side", "pursuers",
+            "--episodes", "6", "--families", "obs_noise", "--set", "obs_noise=[0.2]",
+            *extra, "--out", str(out),
+        )  # fmt: skip
+        assert code == 0, err
+        rows[name] = pd.read_csv(out / "robustness.csv")
+    pd.testing.assert_frame_equal(rows["given"], rows["same"])
+    cols = ["success_rate", "first_capture_step"]
+    assert not rows["given"][cols].equals(rows["paper"][cols])
 
 
 def test_cli_runs_of_different_scenarios_exit_2(trained_runs, tmp_path: Path, capsys) -> None:

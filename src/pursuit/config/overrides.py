@@ -1,8 +1,10 @@
 """``--set KEY=VALUE`` overrides: parsed once, with one meaning in every command.
 
 A scenario field may be written bare or under ``scenario.``: ``--set num_pursuers=2`` and
-``--set scenario.num_pursuers=2`` mean the same in ``train``, ``evaluate``, ``render`` and
-``rollout``; ``--set scenario=exp3`` (or ``scenario.preset=exp3``) picks the scenario preset.
+``--set scenario.num_pursuers=2`` mean the same in ``train``, ``evaluate``, ``render``,
+``rollout``, ``replay``, ``crossplay`` and ``robustness`` (beside the ``[robustness]``
+table's own keys); ``--set scenario=exp3`` (or ``scenario.preset=exp3``) picks the scenario
+preset.
 ``train`` also takes the run's own keys (``pursuers``, ``evaders``, ``learner.*``,
 ``train.*``); the commands that play existing players refuse those, since they would not
 change what a trained policy does.

@@ -18,9 +18,10 @@ from typing import Any
 
 import numpy as np
 
-from pursuit.config import ScenarioConfig, load_scenario, to_dict
+from pursuit.config import ScenarioConfig, to_dict
 from pursuit.config.run import SCRIPTED
 from pursuit.errors import CheckpointError, UsageError
+from pursuit.policies.evaluate import scenario_with
 from pursuit.policies.scripted import make_scripted
 from pursuit.training.runs import RESUMABLE_CHANGES, config_diff, read_config
 
@@ -162,10 +163,8 @@ def common_scenario(
                 f"runs {runs[0].name} and {c.name} were trained in different scenarios "
                 f"({fields}); evaluate them in separate calls"
             )
-    if scenario is None:
-        scenario = runs[0].scenario if runs else "paper"
-    assert scenario is not None
-    return load_scenario(scenario, **dict(overrides or {}))
+    first = runs[0].scenario if runs else None
+    return scenario_with(scenario, overrides, lambda: first if first is not None else "paper")
 
 
 #: Run-config fields in which the runs of one group may differ besides the seed: those a

@@ -15,6 +15,7 @@ as ``robustness.csv``); the table and figure are pure functions of those rows
 
 from __future__ import annotations
 
+import difflib
 import types
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, fields
@@ -153,6 +154,35 @@ def load_robustness(
     return build(RobustnessConfig, _deep_merge(data, dict(overrides or {})), "robustness")
 
 
+def split_overrides(tree: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """``robustness --set`` overrides → (the ``[robustness]`` table's, the scenario's): a key
+    of the table bare or as ``robustness.KEY``; a scenario key bare or as ``scenario.KEY``,
+    and ``scenario=PRESET``, as in every command. Any other key is a ConfigError naming the
+    nearest key of either."""
+    from pursuit.config.overrides import SCENARIO_KEYS
+
+    table = tuple(f.name for f in fields(RobustnessConfig))
+    rob: dict[str, Any] = {}
+    scen: dict[str, Any] = {}
+    for key, value in tree.items():
+        if key == "robustness" and isinstance(value, Mapping):
+            rob = _deep_merge(rob, dict(value))
+        elif key in table:
+            rob[key] = value
+        elif key == "scenario" or key in SCENARIO_KEYS:
+            scen[key] = value
+        else:
+            valid = sorted({*table, *SCENARIO_KEYS, "scenario"})
+            near = difflib.get_close_matches(str(key), valid, n=1, cutoff=0.6)
+            hint = f"; did you mean {near[0]!r}?" if near else ""
+            raise ConfigError(
+                key,
+                f"unknown key{hint} (a key of the [robustness] table: {', '.join(table)}; "
+                "or a scenario key, e.g. num_obstacles, or scenario=PRESET)",
+            )
+    return rob, scen
+
+
 def shifted(cfg: ScenarioConfig, key: str, value: float) -> ScenarioConfig:
     """``cfg`` with the dotted field ``key`` set to ``value``; a bad key or value is a
     ConfigError at ``robustness.shift.<key>``."""
@@ -228,12 +258,15 @@ def evaluate_robustness(
     workers: int = 1,
     checkpoint: str = "newest",
     on_progress: Callable[[float], None] | None = None,
+    overrides: Mapping[str, Any] | None = None,
 ) -> pd.DataFrame:
     """Rows of ``robustness.csv`` (:data:`COLUMNS`): one per run × family × level, plus each
     run's clean evaluation and its worst attack per ε (family ``attack_worst``).
 
     ``config``: the families and levels (default :class:`RobustnessConfig`'s); one built
     directly is validated as :func:`load_robustness` validates a ``[robustness]`` table.
+    ``scenario`` (default: the runs' own) and scenario ``overrides`` (either spelling, as
+    ``--set`` takes them): the world every level starts from.
     ``side``: "pursuers" | "evaders", the team evaluated (and perturbed) of every run.
     ``opponent``: "own" (each run's own other team), a run folder or a scripted name.
     ``workers``: processes evaluating at once (:func:`pursuit.experiments.parallel.ordered_map`;
@@ -255,7 +288,7 @@ def evaluate_robustness(
     victims = contenders(runs, team, "--runs", checkpoint)
     check_seeds(victims, "--runs")
     opponents = _opponents(victims, other, opponent, checkpoint)
-    base = common_scenario(victims + opponents, scenario)
+    base = common_scenario(victims + opponents, scenario, overrides)
     jobs = []
     for v, o in zip(victims, opponents):
         fams = [f for f in cfg.families if f not in ATTACKS or v.learned]

@@ -200,6 +200,17 @@ def game_scenario(
     """The scenario a game is played in: ``scenario`` (default: the players' training one,
     else paper) with scenario ``overrides`` of either spelling (a preset in them picks the
     base when ``scenario`` is None)."""
+    return scenario_with(scenario, overrides, lambda: player_scenario(players))
+
+
+def scenario_with(
+    scenario: str | Path | ScenarioConfig | None,
+    overrides: Mapping[str, Any] | None,
+    default: Callable[[], str | Path | ScenarioConfig],
+) -> ScenarioConfig:
+    """``scenario`` (or the preset the overrides name, or ``default()``) with scenario
+    ``overrides`` written either way (``num_obstacles=3``, ``scenario.num_obstacles=3``,
+    ``scenario=exp3``); a preset in the overrides that contradicts ``scenario`` is refused."""
     from pursuit.config import load_scenario
     from pursuit.config.overrides import normalize_overrides
 
@@ -210,6 +221,4 @@ def game_scenario(
             f"--scenario {scenario} and --set scenario={preset} name two scenarios; give one"
         )
     base = scenario if scenario is not None else preset
-    if base is None:
-        base = player_scenario(players)
-    return load_scenario(base, **fields)
+    return load_scenario(base if base is not None else default(), **fields)
