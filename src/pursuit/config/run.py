@@ -100,7 +100,9 @@ class TrainConfig:
     keep_checkpoints: int = spec(2, Bound(1, 1000), "checkpoints kept on disk")
     log_every: int = spec(100, Bound(1, 10**9), "episodes between TensorBoard/progress updates")
     device: str = spec("cpu", None, "torch device: cpu, cuda, cuda:1, …")
-    threads: int = spec(0, Bound(0, 1024), "torch CPU threads (0: all cores)")
+    threads: int = spec(
+        0, Bound(0, 1024), "torch CPU threads (0: $OMP_NUM_THREADS if set, else every usable core)"
+    )
 
     def __post_init__(self) -> None:
         if self.num_envs > self.episodes:

@@ -11,7 +11,6 @@ true pre-reset next observation, ``out.obs`` the one to act on next.
 from __future__ import annotations
 
 import dataclasses
-import os
 from concurrent.futures import Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass
 from typing import Any
@@ -28,6 +27,7 @@ from pursuit.env.sensors import readings_dirs
 from pursuit.env.spawn import spawn_agents_env, spawn_obstacles_env
 from pursuit.env.state import EnvState, copy_state
 from pursuit.errors import SpawnError
+from pursuit.threads import env_threads
 
 PARALLEL_MIN_ENVS = 256  # below this, thread start-up costs more than it saves
 
@@ -307,8 +307,8 @@ _POOL: ThreadPoolExecutor | None = None
 
 
 def num_threads() -> int:
-    """Worker threads for large batches: ``PURSUIT_NUM_THREADS`` or the number of cores."""
-    return max(1, int(os.environ.get("PURSUIT_NUM_THREADS", os.cpu_count() or 1)))
+    """Worker threads for large batches (:func:`pursuit.threads.env_threads`)."""
+    return env_threads()
 
 
 def _sliced(tree: Any, a: int, b: int) -> Any:

@@ -27,6 +27,7 @@ from typing import Any, TypeVar
 from pursuit.config.schema import as_int
 from pursuit.errors import UsageError
 from pursuit.signals import SignalScope
+from pursuit.threads import usable_cores
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -36,7 +37,7 @@ def check_workers(workers: Any, flag: str = "--workers") -> int:
     """``workers`` as a positive plain int (a NumPy integer counts; None: the number of
     cores); anything else is a UsageError naming ``flag``, the value and the allowed range."""
     if workers is None:
-        return max(1, os.cpu_count() or 1)
+        return usable_cores()
     n = as_int(workers)
     if n is None or not 1 <= n <= 1024:
         raise UsageError(f"{flag}: {workers!r} out of range; allowed [1, 1024]")
@@ -101,7 +102,7 @@ def ordered_map(
             out.append(fn(x))
             tick(x)
         return out
-    threads = max(1, (os.cpu_count() or 1) // n)
+    threads = max(1, usable_cores() // n)
     with _Stop() as stop:
         pool = ProcessPoolExecutor(
             max_workers=n,

@@ -51,6 +51,7 @@ from pursuit.errors import (
 )
 from pursuit.experiments.parallel import check_workers
 from pursuit.signals import SignalScope
+from pursuit.threads import usable_cores
 from pursuit.training.runs import CONFIG, DONE
 
 FAILED = "FAILED"
@@ -342,7 +343,7 @@ def run_sweep(
     _report([], outcomes, progress)
     planned = [j for j in planned if not _finished(j, runs_dir)]
     # Not from the jobs left to run: a rerun must give each run the thread count it had.
-    per_job = threads or max(1, (os.cpu_count() or 1) // workers)
+    per_job = threads or max(1, usable_cores() // workers)
     jobs = [
         ([s.name for s in j], [to_dict(_threaded(s.run, per_job)) for s in j], str(runs_dir))
         for j in planned

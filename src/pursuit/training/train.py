@@ -40,6 +40,7 @@ from pursuit.env.vector import TeamObs, VecEnv
 from pursuit.errors import CheckpointError, Interrupted, NumericalError, UsageError
 from pursuit.seeding import run_seeds
 from pursuit.signals import SignalScope
+from pursuit.threads import torch_threads
 from pursuit.training import checkpoint
 from pursuit.training.allocator import retain_freed_memory
 from pursuit.training.buffer import ReplayBuffer
@@ -260,7 +261,7 @@ class Trainer:
     def _setup(self, resume: bool | str, overwrite: bool) -> None:
         run, t = self.run, self.run.train
         check_device(t.device)
-        torch.set_num_threads(t.threads or os.cpu_count() or 1)
+        torch.set_num_threads(torch_threads(t.threads))
         retain_freed_memory()  # process-wide, for the rounds' working set (training.allocator)
         seeds = run_seeds(t.seed)
         # Whatever can refuse the config (memory estimates, unplaceable geometry) runs before
