@@ -159,11 +159,11 @@ def _seed_arg(text: str) -> int:
     return value
 
 
-def _check_episodes(args: argparse.Namespace, most: float = float("inf")) -> None:
-    """--episodes within the Python API's bounds, named as the flag."""
-    from pursuit.policies.evaluate import check_episodes
+def _check_episodes(args: argparse.Namespace, most: float | None = None) -> None:
+    """--episodes within the Python API's bounds (default: an evaluation's), named as the flag."""
+    from pursuit.policies.evaluate import MAX_EVAL_EPISODES, check_episodes
 
-    check_episodes(args.episodes, most, name="--episodes")
+    check_episodes(args.episodes, MAX_EVAL_EPISODES if most is None else most, name="--episodes")
 
 
 # --------------------------------------------------------------------------- handlers

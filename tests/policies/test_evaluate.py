@@ -115,10 +115,23 @@ def test_the_progress_bar_counts_whole_episodes(capsys) -> None:
 
 
 # ------------------------------------------------------------------------- Python API errors
-@pytest.mark.parametrize("episodes", [-5, 0, 2.5, True, np.bool_(True), "3", np.int64(0)])
-def test_the_python_api_names_its_parameter(episodes) -> None:
-    with pytest.raises(UsageError, match=r"^episodes: .* out of range") as info:
+@pytest.mark.parametrize(
+    ("episodes", "says"),
+    [
+        (-5, "-5 out of range; allowed [1, 1000000]"),
+        (0, "0 out of range"),
+        (np.int64(0), "0 out of range"),
+        (10**11, "100000000000 out of range; allowed [1, 1000000]"),  # once ran for ever
+        (2.5, "expected an integer in [1, 1000000], got 2.5"),
+        (True, "expected an integer"),
+        (np.bool_(True), "expected an integer"),
+        ("3", "expected an integer in [1, 1000000], got '3'"),
+    ],
+)
+def test_the_python_api_names_its_parameter(episodes, says: str) -> None:
+    with pytest.raises(UsageError, match=r"^episodes: ") as info:
         pursuit.evaluate("greedy", "flee", episodes=episodes)
+    assert says in str(info.value)
     assert "--episodes" not in str(info.value)
 
 
@@ -128,10 +141,18 @@ def test_a_numpy_episode_count_is_a_count() -> None:
     assert len(result.rows["success"]) == 2
 
 
-def test_the_cli_names_its_flag(capsys) -> None:
+def test_the_cli_names_its_flag(capsys, tmp_path) -> None:
     argv = ["evaluate", "--pursuers-from", "greedy", "--evaders-from", "flee"]
     assert main([*argv, "--episodes", "-5"]) == 2
     assert "--episodes: -5 out of range" in capsys.readouterr().err
+    for cmd, extra in (
+        ("evaluate", argv[1:]),
+        ("crossplay", ["--pursuers", "greedy", "--evaders", "flee"]),
+        ("robustness", ["--runs", "greedy", "--side", "pursuers", "--opponent", "flee"]),
+    ):
+        out = [] if cmd == "evaluate" else ["--out", str(tmp_path / cmd)]
+        assert main([cmd, *extra, *out, "--episodes", "100000000000"]) == 2, cmd
+        assert "allowed [1, 1000000]" in capsys.readouterr().err, cmd
 
 
 @pytest.mark.parametrize("num_envs", [0, -1, 2.0])

@@ -181,14 +181,21 @@ def evaluate(
     return EvalResult(rows, summary)
 
 
-def check_episodes(episodes: Any, most: float = math.inf, name: str = "episodes") -> int:
+#: The most episodes one evaluation plays (per level, per pair): 1,000 times the paper's
+#: 1,000, a few minutes of play; a larger count is far more likely a typo than a plan.
+MAX_EVAL_EPISODES = 1_000_000
+
+
+def check_episodes(episodes: Any, most: float = MAX_EVAL_EPISODES, name: str = "episodes") -> int:
     """An episode count in [1, ``most``] as a plain int (a NumPy integer counts), or a
     UsageError naming ``name`` (the Python parameter; the CLI checks its flag,
     ``--episodes``, with the same bounds first)."""
     allowed = "[1, inf)" if most == math.inf else f"[1, {int(most)}]"
     n = as_int(episodes)
-    if n is None or not 1 <= n <= most:
-        raise UsageError(f"{name}: {episodes!r} out of range; allowed {allowed}")
+    if n is None:
+        raise UsageError(f"{name}: expected an integer in {allowed}, got {episodes!r}")
+    if not 1 <= n <= most:
+        raise UsageError(f"{name}: {n} out of range; allowed {allowed}")
     return n
 
 
