@@ -234,7 +234,30 @@ def _train_config(args: argparse.Namespace) -> Any:
     check_resumable(run_dir, True)
     if args.config is not None:
         ov = _deep_merge(read_toml(args.config), ov)
-    return load_run(None, RunPaths(run_dir).config, ov)
+    return _resumed_run(run_dir, ov)
+
+
+def _resumed_run(run_dir: Path, ov: dict[str, Any]) -> Any:
+    """The run config of the run in ``run_dir`` with the resume's changes ``ov``; an
+    --episodes below the run's env count says what it means for this run (its env count is
+    fixed at its start) instead of only that the two fields disagree."""
+    from pursuit.config.run import load_run
+    from pursuit.errors import ConfigError
+    from pursuit.training.runs import RunPaths, episodes_saved
+
+    try:
+        return load_run(None, RunPaths(run_dir).config, ov)
+    except ConfigError as exc:
+        episodes = ov.get("train", {}).get("episodes")
+        if exc.path != "train.num_envs" or episodes is None:
+            raise
+        envs = load_run(None, RunPaths(run_dir).config).train.num_envs
+        saved = episodes_saved(run_dir)
+        raise UsageError(
+            f"--episodes {episodes}: the run in {run_dir} plays {envs} games side by side "
+            f"(train.num_envs, fixed when it started), so it trains at least {envs} episodes"
+            f"; it has {saved:,} already — to train further, pass --episodes above {saved:,}"
+        ) from None
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
@@ -271,7 +294,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         new = res.episodes - res.episodes_before
         since = f" (episodes {res.episodes_before} → {res.episodes})" if res.episodes_before else ""
         print(f"trained {_plural(new, 'episode')}{since} in {res.seconds:.1f} s; now {counts}")
-    print(f"run folder: {res.run_dir}  (metrics.csv, checkpoints/, tb/, config.toml)")
+    print(f"run folder: {res.run_dir}  (metrics.csv, checkpoints/, tb/, config.toml, timing.json)")
     return 0
 
 
@@ -280,7 +303,7 @@ def _cmd_train_batch(args: argparse.Namespace) -> int:
     from pursuit.config.run import load_run, parse_seeds
     from pursuit.config.schema import _deep_merge, read_toml
     from pursuit.training.batch import member_dir, read_batch, train_batch
-    from pursuit.training.runs import RunPaths, has_run
+    from pursuit.training.runs import has_run
 
     batch_dir = Path(args.run_dir)
     held = read_batch(batch_dir)
@@ -288,9 +311,15 @@ def _cmd_train_batch(args: argparse.Namespace) -> int:
         raise UsageError("--seed with --seeds: a batch's members take their seeds from --seeds")
     if args.resume == "no":
         if held is not None or has_run(batch_dir):
+            what, how = (
+                (f"a seed batch of seeds {held}", "--resume")
+                if held is not None
+                else ("a single run", "--resume and without --seeds")
+            )
+            hint = " (--overwrite replaces a run, not a folder of them)" if args.overwrite else ""
             raise UsageError(
-                f"--run-dir {batch_dir}: holds a run already; pass --resume to continue it, "
-                "or choose another folder"
+                f"--run-dir {batch_dir}: holds {what} already: continue it with {how}, "
+                f"choose another folder, or delete it to start again{hint}"
             )
         seeds = parse_seeds(args.seeds)
         run = load_run(args.preset or "paper", args.config, _train_overrides(args))
@@ -308,7 +337,7 @@ def _cmd_train_batch(args: argparse.Namespace) -> int:
         ov = _train_overrides(args)
         if args.config is not None:
             ov = _deep_merge(read_toml(args.config), ov)
-        run = load_run(None, RunPaths(member_dir(batch_dir, seeds[0])).config, ov)
+        run = _resumed_run(member_dir(batch_dir, seeds[0]), ov)
     resume: bool | str = {"no": False, "yes": True}.get(args.resume, "auto")
     members = [(s, member_dir(batch_dir, s)) for s in seeds]
     results = train_batch(

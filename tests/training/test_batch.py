@@ -188,6 +188,34 @@ def test_train_seeds_cli_makes_one_folder_per_seed_and_resumes(tmp_path: Path, c
     assert got["metrics"] == alone["metrics"]
     final = sorted(alone["checkpoints"])[-1]
     assert got["checkpoints"][final] == alone["checkpoints"][final]
+    _folder_kinds_are_refused_by_name(batch, capsys)
+
+
+def _folder_kinds_are_refused_by_name(batch: Path, capsys) -> None:
+    """A single run into a batch's folder (with or without --overwrite, which once wrote
+    one there beside the members), a batch over a batch or a run, and a resume asking for
+    fewer episodes than the run's env count: exit 2, saying what the folder holds and what
+    to do; nothing is written."""
+    before = sorted(p.name for p in batch.iterdir())
+    single = ["train", "--preset", "smoke", "--run-dir", str(batch), "--no-progress"]
+    for extra in ([], ["--overwrite"]):
+        assert main([*single, *extra]) == EXIT_USAGE
+        err = capsys.readouterr().err
+        assert "holds a seed batch" in err and "members seed-1 … seed-4" in err, err
+        assert "continue it with --resume" in err
+    again = ["train", "--preset", "smoke", "--seeds", "1,4", "--episodes", "20", "--no-progress"]
+    assert main([*again, "--run-dir", str(batch), "--overwrite"]) == EXIT_USAGE
+    assert "holds a seed batch of seeds [4, 1] already" in capsys.readouterr().err
+    assert main([*again, "--run-dir", str(member_dir(batch, 4))]) == EXIT_USAGE
+    assert "holds a single run already: continue it with --resume and without --seeds" in (
+        capsys.readouterr().err
+    )
+    for folder in (batch, member_dir(batch, 4)):
+        short = ["train", "--run-dir", str(folder), "--resume", "--episodes", "5"]
+        assert main([*short, "--no-progress"]) == EXIT_USAGE
+        err = capsys.readouterr().err
+        assert "plays 10 games side by side" in err and "--episodes above 40" in err, err
+    assert sorted(p.name for p in batch.iterdir()) == before
 
 
 @pytest.mark.parametrize(

@@ -46,7 +46,7 @@ from pursuit.env.vector import TeamObs, VecEnv, estimate_bytes
 from pursuit.errors import CheckpointError, Interrupted, NumericalError, UsageError
 from pursuit.training import checkpoint
 from pursuit.training.buffer import ReplayBuffer
-from pursuit.training.runs import DONE, FolderLock, RunPaths, has_run, record_timing
+from pursuit.training.runs import BATCH, DONE, FolderLock, RunPaths, has_run, record_timing
 from pursuit.training.train import (
     StopFlag,
     Trainer,
@@ -59,7 +59,7 @@ from pursuit.training.train import (
     check_train_args,
 )
 
-BATCH_FILE = "batch.json"
+BATCH_FILE = BATCH
 
 
 def member_dir(batch_dir: Path, seed: int) -> Path:

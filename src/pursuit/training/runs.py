@@ -276,20 +276,33 @@ def read_config(run_dir: Path | str) -> RunConfig:
     return load_run(None, run_dir / CONFIG)
 
 
-def _batch_hint(folder: Path) -> str:
-    """For the folder of a ``train --seeds`` batch: which members it holds and how to pass
-    one; else empty."""
+#: The file of a ``train --seeds`` batch folder (:data:`pursuit.training.batch.BATCH_FILE`).
+BATCH = "batch.json"
+
+
+def _batch_members(folder: Path) -> tuple[list[tuple[int, Path]], str]:
+    """The run folders ``seed-N`` of a ``train --seeds`` batch in ``folder``, by seed, and
+    their names for a message (``seed-0 … seed-4``); empty for any other folder."""
     members = []
     for d in folder.glob("seed-*") if folder.is_dir() else ():
         seed = d.name.removeprefix("seed-")
         if seed.isdigit() and has_run(d):
             members.append((int(seed), d))
-    if not members:
-        return ""
     members.sort()
+    if not members:
+        return [], ""
     names = members[0][1].name
     if len(members) > 1:
         names = f"{names} … {members[-1][1].name}"
+    return members, names
+
+
+def _batch_hint(folder: Path) -> str:
+    """For the folder of a ``train --seeds`` batch: which members it holds and how to pass
+    one; else empty."""
+    members, names = _batch_members(folder)
+    if not members:
+        return ""
     return f"; it holds seed batch members {names}: pass one of them, e.g. {members[0][1]}"
 
 
@@ -331,6 +344,14 @@ def prepare_run_dir(run_dir: Path, run: RunConfig, resume: bool, overwrite: bool
     """
     check_resumable(run_dir, resume)
     found = has_run(run_dir)
+    if not found and (run_dir / BATCH).is_file():
+        names = _batch_members(run_dir)[1]
+        raise UsageError(
+            f"--run-dir {run_dir}: holds a seed batch of pursuit train --seeds ({BATCH}"
+            f"{', members ' + names if names else ''}), not a run: continue it with --resume, "
+            "train this run in another folder, or delete the batch to start again "
+            "(--overwrite replaces a run, not a batch)"
+        )
     if found and overwrite:
         _empty(run_dir)
         found = False
