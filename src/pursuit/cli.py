@@ -354,6 +354,7 @@ def _cmd_train_batch(args: argparse.Namespace) -> int:
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     import json
+    import math
 
     from pursuit.env.metrics import json_ready
     from pursuit.experiments.players import METRICS
@@ -377,7 +378,10 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     )
     for key in METRICS:
         v = s[key]
-        print(f"  {key:24s} {v['mean']:9.3f}  [{v['lo']:.3f}, {v['hi']:.3f}]  (n={v['n']})")
+        if v["n"] == 0 or not math.isfinite(v["mean"]):  # a first capture with no capture
+            print(f"  {key:24s} {'—':>9s}  (n={v['n']}: no episode has a value)")
+        else:
+            print(f"  {key:24s} {v['mean']:9.3f}  [{v['lo']:.3f}, {v['hi']:.3f}]  (n={v['n']})")
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(json_ready(s), indent=2, allow_nan=False) + "\n")
@@ -569,7 +573,8 @@ def _cmd_robustness(args: argparse.Namespace) -> int:
         overrides=scenario_overrides,
     )
     paths = write_robustness(df, Path(args.out))
-    print(f"robustness: {len(df)} rows ({df['run'].nunique()} runs) written to:")
+    runs = _plural(df["run"].nunique(), "run")
+    print(f"robustness: {_plural(len(df), 'row')} ({runs}) written to:")
     for path in paths:
         print(f"  {path}")
     return 0
@@ -590,7 +595,7 @@ def _cmd_crossplay(args: argparse.Namespace) -> int:
         checkpoint=args.checkpoint,
     )
     paths = write_crossplay(df, Path(args.out))
-    print(f"crossplay: {len(df)} pairs written to:")
+    print(f"crossplay: {_plural(len(df), 'pair')} written to:")
     for path in paths:
         print(f"  {path}")
     return 0

@@ -179,3 +179,11 @@ def test_a_rollout_episode_must_be_a_non_negative_integer() -> None:
     p, e = make_scripted("greedy", "pursuer", cfg), make_scripted("flee", "evader", cfg)
     with pytest.raises(ValueError, match=r"^episode: -1 is not an integer in \[0, "):
         rollout("paper", p, e, seed=0, episode=-1)
+
+
+def test_the_cli_prints_no_nan_for_a_metric_without_values(capsys) -> None:
+    argv = ["evaluate", "--pursuers", "still", "--evaders", "flee", "--episodes", "3"]
+    assert main([*argv, "--no-progress"]) == 0  # still pursuers never capture
+    out = capsys.readouterr().out
+    assert "first_capture_step" in out and "(n=0: no episode has a value)" in out
+    assert "nan" not in out
