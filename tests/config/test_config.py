@@ -362,3 +362,18 @@ def test_integer_bounds_print_exactly():
         load_run("smoke", overrides={"train": {"episodes": 0}})
     with pytest.raises(ConfigError, match=r"allowed \(0, 10000\]$"):  # a float field: as ever
         load_scenario("paper", arena_size=0.0)
+
+
+def test_a_bare_run_section_key_points_at_its_section() -> None:
+    """``--set gamma=0.9`` meant ``learner.gamma``: train suggests it, the commands that
+    play existing players say it is a training setting."""
+    from pursuit.config.overrides import normalize_overrides
+
+    with pytest.raises(ConfigError, match=r"^gamma: unknown key; did you mean 'learner.gamma'"):
+        normalize_overrides({"gamma": 0.9}, run=True)
+    with pytest.raises(ConfigError, match=r"^batch_size: .*did you mean 'train.batch_size'"):
+        normalize_overrides({"batch_size": 8}, run=True)
+    with pytest.raises(ConfigError, match=r"^gamma: a training setting \(learner.gamma\)"):
+        normalize_overrides({"gamma": 0.9}, run=False)
+    with pytest.raises(ConfigError, match=r"did you mean 'num_obstacles'"):  # near names still
+        normalize_overrides({"num_obstacels": 3}, run=True)

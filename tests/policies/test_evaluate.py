@@ -187,3 +187,21 @@ def test_the_cli_prints_no_nan_for_a_metric_without_values(capsys) -> None:
     out = capsys.readouterr().out
     assert "first_capture_step" in out and "(n=0: no episode has a value)" in out
     assert "nan" not in out
+
+
+@pytest.mark.parametrize(
+    ("kind", "says"),
+    [
+        ("missing", "no such folder"),
+        ("file", "is a file, not a run folder"),
+        ("empty", "not a pursuit run folder (no config.toml)"),
+    ],
+)
+def test_load_policy_says_what_the_path_is(tmp_path, kind: str, says: str) -> None:
+    path = tmp_path / kind
+    if kind == "file":
+        path.write_text("x")
+    elif kind == "empty":
+        path.mkdir()
+    with pytest.raises(UsageError, match=rf"^{re.escape(str(path))}: {re.escape(says)}"):
+        pursuit.load_policy(path)

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import typing
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -27,6 +28,22 @@ __all__ = ["normalize_overrides", "parse_overrides"]
 SCENARIO_KEYS = tuple(f.name for f in dataclasses.fields(ScenarioConfig))
 RUN_KEYS = tuple(f.name for f in dataclasses.fields(RunConfig) if f.name != "scenario")
 assert not set(SCENARIO_KEYS) & set(RUN_KEYS), "a key must not name both a scenario and a run field"
+
+
+def _section_keys() -> dict[str, str]:
+    """Each key of a run section (``gamma``) → its dotted name (``learner.gamma``)."""
+    hints = typing.get_type_hints(RunConfig)
+    out: dict[str, str] = {}
+    for name in RUN_KEYS:
+        kind = hints[name]
+        if dataclasses.is_dataclass(kind):
+            for f in dataclasses.fields(kind):
+                out.setdefault(f.name, f"{name}.{f.name}")
+    return out
+
+
+#: ``gamma`` → ``learner.gamma``: what a bare run-section key most likely meant.
+SECTION_KEYS = _section_keys()
 
 
 def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
@@ -77,9 +94,17 @@ def normalize_overrides(tree: Mapping[str, Any], run: bool) -> dict[str, Any]:
                 "a training setting; a trained or scripted player is played as it is here, "
                 "so only scenario keys can be set (e.g. --set num_obstacles=3)",
             )
+        elif key in SECTION_KEYS and not run:
+            raise ConfigError(
+                key,
+                f"a training setting ({SECTION_KEYS[key]}); a trained or scripted player is "
+                "played as it is here, so only scenario keys can be set (e.g. --set "
+                "num_obstacles=3)",
+            )
         else:
             valid = (*SCENARIO_KEYS, *RUN_KEYS, "scenario") if run else (*SCENARIO_KEYS, "scenario")
-            near = difflib.get_close_matches(str(key), valid, n=1, cutoff=0.6)
+            near = [SECTION_KEYS[key]] if key in SECTION_KEYS else []
+            near = near or difflib.get_close_matches(str(key), valid, n=1, cutoff=0.6)
             hint = f"; did you mean {near[0]!r}?" if near else ""
             raise ConfigError(key, f"unknown key{hint} (valid keys: {', '.join(sorted(valid))})")
     if not run:

@@ -271,6 +271,10 @@ def has_run(run_dir: Path | str) -> bool:
 
 def read_config(run_dir: Path | str) -> RunConfig:
     run_dir = Path(run_dir)
+    if not run_dir.exists():
+        raise UsageError(f"{run_dir}: no such folder (a run folder: the --run-dir of train)")
+    if not run_dir.is_dir():
+        raise UsageError(f"{run_dir}: is a file, not a run folder (the --run-dir of train)")
     if not has_run(run_dir):
         raise UsageError(f"{run_dir}: not a pursuit run folder (no {CONFIG}){_batch_hint(run_dir)}")
     return load_run(None, run_dir / CONFIG)
