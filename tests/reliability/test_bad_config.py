@@ -699,3 +699,16 @@ def test_every_generated_config_is_refused_or_runs_finite(data: dict[str, Any]) 
         except NumericalError as exc:  # allowed only as a reported divergence, never a crash
             pytest.fail(f"update diverged on a valid config: {exc}")
         assert all(_finite(v.numpy()) for v in stats.values())
+
+
+def test_a_bare_file_name_given_as_a_scenario_says_how_to_name_it(tmp_path, monkeypatch) -> None:
+    from pursuit.config import load_scenario
+    from pursuit.errors import ConfigError as Err
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "mine").write_text("num_obstacles = 3\n")
+    with pytest.raises(
+        Err, match=r"unknown preset 'mine'; a file of that name is here: give it as ./mine"
+    ):
+        load_scenario("mine")
+    assert load_scenario("./mine").num_obstacles == 3

@@ -260,6 +260,8 @@ def read_preset(name: str, folder: str = "presets", key: str = "scenario") -> di
     if name not in names:
         near = difflib.get_close_matches(name, names, n=1)
         hint = f"; did you mean {near[0]!r}?" if near else ""
+        if not near and os.path.exists(name):  # a file in the working folder, named bare
+            hint = f"; a file of that name is here: give it as ./{name} (a TOML file)"
         raise ConfigError(key, f"unknown preset {name!r}{hint} (presets: {', '.join(names)})")
     text = resources.files("pursuit.config").joinpath(*folder.split("/"), f"{name}.toml")
     return tomllib.loads(text.read_text())
