@@ -285,3 +285,28 @@ def test_one_player_given_alone_is_one_player_and_the_seed_is_checked() -> None:
     assert list(zip(df["pursuers"], df["evaders"])) == [("greedy", "flee")]
     with pytest.raises(UsageError, match=r"^seed: -1 is not an integer in \[0, "):
         evaluate_crossplay(["greedy"], ["flee"], episodes=4, seed=-1)
+
+
+def test_report_refuses_a_damaged_crossplay_csv_naming_file_line_and_column(
+    tmp_path: Path, capsys
+) -> None:
+    """A crossplay.csv not as `pursuit crossplay` writes it is refused on reading (exit 2,
+    the file, the line and the column), not built into a table."""
+    df = evaluate_crossplay(["greedy"], ["flee", "still"], episodes=3, seed=SEED)
+    write_crossplay(df, tmp_path)
+    csv = tmp_path / "crossplay.csv"
+    good = csv.read_text()
+    pd.testing.assert_frame_equal(read_crossplay(csv), df[list(COLUMNS)], check_dtype=False)
+    row = good.splitlines()[1]
+    capsys.readouterr()  # (the evaluation's notices)
+    for text, says in (
+        (good + "garbage,1\n", "line 4: 2 fields, not the header's 13"),
+        (good + row.replace(",3,", ",three,", 1) + "\n", "line 4: column 'episodes': 'three'"),
+        (good + row.replace("greedy,", ",", 1) + "\n", "line 4: column 'pursuers': empty"),
+        ("{\n", "its header ({) is not that of the table pursuit crossplay writes"),
+    ):
+        csv.write_text(text)
+        assert main(["report", str(tmp_path)]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith(f"pursuit: error: {csv}: {says}"), err
+        assert len(err.strip().splitlines()) == 1

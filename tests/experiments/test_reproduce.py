@@ -465,3 +465,77 @@ def test_bad_counts_in_python_are_usage_errors(tmp_path: Path, kwargs, message: 
     with pytest.raises(UsageError) as info:
         reproduce(["exp1"], out=out, progress=False, **kwargs)
     assert str(info.value) == message and not out.exists()
+
+
+@pytest.mark.parametrize(
+    ("text", "says"),
+    [
+        ("{\n", "unreadable, not JSON (JSONDecodeError: "),
+        ("[1, 2]\n", "holds a JSON array, not an object with experiments, scale, seeds"),
+        ('{"scale": "smoke", "seeds": [0]}', "no 'experiments' key"),
+        (
+            '{"experiments": ["exp1"], "scale": "huge", "seeds": [0]}',
+            "'scale' is \"huge\"; allowed: smoke, quick, paper",
+        ),
+        (
+            '{"experiments": "exp1", "scale": "smoke", "seeds": [0]}',
+            "'experiments' is \"exp1\"; allowed: a list of exp1, exp2",
+        ),
+        (
+            '{"experiments": ["exp1"], "scale": "smoke", "seeds": [-1]}',
+            "'seeds' is [-1]; allowed: a non-empty list of integers >= 0",
+        ),
+    ],
+)
+def test_report_on_a_damaged_reproduce_json_exits_2_naming_it(
+    tmp_path: Path, capsys, text: str, says: str
+) -> None:
+    """A reproduce.json that is no JSON, or not of the shape `pursuit reproduce` writes, is
+    a one-line error naming the file (exit 2), not a JSONDecodeError/KeyError traceback."""
+    meta = tmp_path / "reproduce.json"
+    meta.write_text(text)
+    assert main(["report", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"pursuit: error: {meta}: {says}"), err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert not (tmp_path / "report.md").exists()
+
+
+def test_report_on_a_damaged_stored_evaluation_exits_2_naming_it(tmp_path: Path, capsys) -> None:
+    """The report's other stored inputs: an exp3 evaluation's JSON, an exp4 per-episode
+    CSV, each damaged, is named with what is wrong (exit 2)."""
+    (tmp_path / "reproduce.json").write_text(
+        '{"experiments": ["exp3"], "scale": "smoke", "seeds": [0]}'
+    )
+    p, e = grid.exp_pairs("exp1")[0]
+    exp3 = tmp_path / "eval" / "exp3" / f"{grid.run_name(p, e, 0)}.json"
+    exp3.parent.mkdir(parents=True)
+    for text, says in (
+        ("not json", "unreadable, not JSON"),
+        ('{"metrics": {}}', "no metrics.first_capture_step"),
+        (
+            '{"metrics": {"first_capture_step": "soon"}}',
+            'metrics.first_capture_step is "soon"; allowed: a number >= 0',
+        ),
+    ):
+        exp3.write_text(text)
+        assert main(["report", str(tmp_path)]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith(f"pursuit: error: {exp3}: {says}"), err
+    (tmp_path / "reproduce.json").write_text(
+        '{"experiments": ["exp4"], "scale": "smoke", "seeds": [0]}'
+    )
+    ev = tmp_path / "eval" / "exp4" / f"{grid.run_name(p, e, 0)}.csv"
+    ev.parent.mkdir(parents=True)
+    for text, says in (
+        (
+            "success,first_capture_step\nTrue,3\nFalse,oops\n",
+            "line 3: column 'first_capture_step': 'oops' is not a number",
+        ),
+        ("success\nTrue\n", "no column 'first_capture_step'"),
+        ("", "unreadable, not a CSV"),
+    ):
+        ev.write_text(text)
+        assert main(["report", str(tmp_path)]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith(f"pursuit: error: {ev}: {says}"), err

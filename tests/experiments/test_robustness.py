@@ -502,3 +502,96 @@ def test_a_reproduction_evaluates_only_its_new_and_retrained_runs(
     ]
     assert evaluated == ["p-imddpg_e-maddpg_s0"]
     assert csv.read_bytes() == (whole / "eval" / "robust" / "pursuers.csv").read_bytes()
+
+
+GOOD_ROW = "clean,,0.0,maddpg,0,maddpg-0,pursuers,own,100,0.8,,0.0,0.0,0.0,0.0,0.0,"
+
+
+@pytest.fixture(scope="module")
+def good_csv(tmp_path_factory) -> str:
+    """A robustness.csv as `pursuit robustness` writes it: the header and 24 rows."""
+    out = tmp_path_factory.mktemp("good")
+    df = _seeds_frame("pursuers", {"maddpg": [0.8, 0.9, 0.85], "imddpg": [0.4, 0.5, 0.45]})
+    write_robustness(df, out)
+    pd.testing.assert_frame_equal(
+        read_robustness(out / "robustness.csv"), df.astype({"seed": "Int64"})
+    )
+    text = (out / "robustness.csv").read_text()
+    assert len(text.splitlines()) == 25
+    return text
+
+
+@pytest.mark.parametrize(
+    ("damage", "says"),
+    [
+        # the audit's case: once exit 0 with "Opponent: flee, ." and empty notes
+        (lambda t: t + "garbage,1\n", "line 26: 2 fields, not the header's 17"),
+        (
+            lambda t: t + GOOD_ROW.replace("clean", "garbage") + "\n",
+            "line 26: column 'family': 'garbage' is not one of clean, obs_noise",
+        ),
+        (
+            lambda t: t + GOOD_ROW.replace(",0.8,", ",1.8,") + "\n",
+            "line 26: column 'success_rate': '1.8' is not a rate in [0, 1]",
+        ),
+        (
+            lambda t: t + GOOD_ROW.replace(",100,", ",many,") + "\n",
+            "line 26: column 'episodes': 'many' is not an integer",
+        ),
+        (
+            lambda t: t + GOOD_ROW.replace(",0,maddpg-0", ",x,maddpg-0") + "\n",
+            "line 26: column 'seed': 'x' is not an integer or empty",
+        ),
+        (
+            lambda t: t + GOOD_ROW.replace("pursuers,own", "nobody,own") + "\n",
+            "line 26: column 'side': 'nobody' is not one of pursuers",
+        ),
+        (
+            lambda t: t + GOOD_ROW.replace("clean,,", "attack_pgd,,") + "\n",
+            "line 26: column 'variant': empty is not one of mad, min_q",
+        ),
+        (
+            lambda t: t + GOOD_ROW.replace(",maddpg-0,", ",,") + "\n",
+            "line 26: column 'run': empty is not a player's name",
+        ),
+        (
+            lambda t: t + GOOD_ROW + "attack_sample\n",
+            "line 26: column 'worst_of': 'attack_sample' is not empty",
+        ),
+        (lambda t: t.replace(",worst_of\n", ",worst\n", 1), "no column 'worst_of'"),
+        (lambda t: "{\n", "its header ({) is not that of the table pursuit robustness writes"),
+        (lambda t: "", "empty (no header"),
+    ],
+)
+def test_report_refuses_a_damaged_robustness_csv_naming_file_line_and_column(
+    good_csv: str, tmp_path: Path, capsys, damage, says: str
+) -> None:
+    """A robustness.csv that is not as `pursuit robustness` writes it (a garbage row, an
+    unknown family, a rate out of range, ...) is refused when read back — `pursuit report`
+    exits 2 naming the file, the line and the column — not built into a nonsense table."""
+    csv = tmp_path / "robustness.csv"
+    csv.write_text(damage(good_csv))
+    (tmp_path / "robustness.md").write_text("the table before\n")
+    assert main(["report", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"pursuit: error: {csv}: {says}"), err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert (tmp_path / "robustness.md").read_text() == "the table before\n"  # not rewritten
+    with pytest.raises(UsageError, match="pursuit robustness"):
+        read_robustness(csv)
+
+
+def test_a_robustness_csv_with_a_scripted_player_and_no_capture_reads_back(tmp_path) -> None:
+    """Empty cells the writer writes (a scripted player's seed, the first capture step of an
+    evaluation without capture) are read back, not refused."""
+    df = _seeds_frame("evaders", {"greedy": [0.5]})
+    df["seed"] = pd.array([pd.NA] * len(df), dtype="Int64")
+    df["first_capture_step"] = np.nan
+    df = with_worst_case(df)
+    write_robustness(df, tmp_path)
+    back = read_robustness(tmp_path / "robustness.csv")
+    pd.testing.assert_frame_equal(
+        back, df.astype({"seed": "Int64", "episodes": "int64"}), check_dtype=False
+    )
+    assert back["seed"].isna().all() and back["first_capture_step"].isna().all()
+    assert set(back["worst_of"]) == {"", "attack_pgd:mad"}

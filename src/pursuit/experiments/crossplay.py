@@ -25,7 +25,7 @@ from matplotlib.figure import Figure
 
 from pursuit.config import ScenarioConfig
 from pursuit.errors import UsageError
-from pursuit.experiments import paper
+from pursuit.experiments import paper, stored
 from pursuit.experiments.parallel import check_workers, ordered_map
 from pursuit.experiments.players import (
     Contender,
@@ -300,12 +300,35 @@ def crossplay_figure(df: pd.DataFrame, mat: pd.DataFrame | None = None) -> Figur
     return fig
 
 
+#: ``crossplay.csv`` as :func:`write_crossplay` writes it.
+TABLE = stored.Table(
+    COLUMNS,
+    "pursuit crossplay",
+    kinds={"episodes": "int", "pursuers_seed": "int?", "evaders_seed": "int?"}
+    | dict.fromkeys(("success_rate", "lo", "hi", "first_capture_step", *RATES[1:]), "float"),
+    checks={
+        "pursuers": stored.name,
+        "evaders": stored.name,
+        "success_rate": stored.rate,
+        "lo": stored.rate,
+        "hi": stored.rate,
+        "episodes": stored.positive,
+        "pursuers_algorithm": stored.name,
+        "pursuers_seed": stored.seed,
+        "evaders_algorithm": stored.name,
+        "evaders_seed": stored.seed,
+        "first_capture_step": stored.nan_or_nonneg,
+        "collision_rate_pursuers": stored.rate,
+        "collision_rate_evaders": stored.rate,
+    },
+)
+
+
 def read_crossplay(path: str | Path) -> pd.DataFrame:
-    """``crossplay.csv`` back as written."""
-    text = ("pursuers", "evaders", "pursuers_algorithm", "evaders_algorithm")
-    types: dict[str, str] = {c: "str" for c in text}
-    types |= {"pursuers_seed": "Int64", "evaders_seed": "Int64"}
-    return pd.read_csv(path, dtype=types, float_precision="round_trip")[list(COLUMNS)]
+    """``crossplay.csv`` back as written, checked: one not as :func:`write_crossplay` writes
+    it is a UsageError naming the file, the line, the column, the value and what is
+    allowed."""
+    return TABLE.read(path)
 
 
 def write_crossplay(df: pd.DataFrame, out: str | Path, name: str = "crossplay") -> list[Path]:

@@ -14,7 +14,7 @@ import pandas as pd
 import torch
 
 from pursuit.errors import UsageError
-from pursuit.experiments import claims, figures, paper, report_robust, stats, tables
+from pursuit.experiments import claims, figures, paper, report_robust, stats, stored, tables
 from pursuit.experiments.grid import SCALE_SPECS, ScaleSpec
 
 
@@ -25,7 +25,40 @@ def _meta(out: Path) -> dict:
             f"{out}: no reproduce.json — not a reproduction folder "
             "(run `pursuit reproduce ... --out DIR` first)"
         )
-    return json.loads(path.read_text())
+    return _checked_meta(path, stored.read_json(path))
+
+
+def _checked_meta(path: Path, meta: object) -> dict:
+    """``reproduce.json``'s contents when they are what ``pursuit reproduce`` writes (an
+    object with ``experiments``, ``scale`` and ``seeds``); else a UsageError naming the file,
+    the key, what it holds and what is allowed."""
+    from pursuit.experiments.reproduce import EXPERIMENTS
+
+    def bad(what: str) -> UsageError:
+        return UsageError(f"{path}: {what} (not as `pursuit reproduce` writes it)")
+
+    if not isinstance(meta, dict):
+        kind = {"list": "array", "str": "string", "bool": "boolean", "NoneType": "null"}.get(
+            type(meta).__name__, "number"
+        )
+        raise bad(f"holds a JSON {kind}, not an object with experiments, scale, seeds")
+    for key in ("experiments", "scale", "seeds"):
+        if key not in meta:
+            raise bad(f"no {key!r} key")
+    exps, scale, seeds = meta["experiments"], meta["scale"], meta["seeds"]
+    if not isinstance(exps, list) or not all(isinstance(x, str) and x in EXPERIMENTS for x in exps):
+        raise bad(
+            f"'experiments' is {json.dumps(exps)}; allowed: a list of {', '.join(EXPERIMENTS)}"
+        )
+    if not isinstance(scale, str) or scale not in SCALE_SPECS:
+        raise bad(f"'scale' is {json.dumps(scale)}; allowed: {', '.join(SCALE_SPECS)}")
+    if (
+        not isinstance(seeds, list)
+        or not seeds
+        or not all(type(s) is int and s >= 0 for s in seeds)
+    ):
+        raise bad(f"'seeds' is {json.dumps(seeds)}; allowed: a non-empty list of integers >= 0")
+    return meta
 
 
 def _cpu_time(out: Path) -> tuple[float, float, str]:

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from pursuit.experiments import paper, stats
+from pursuit.experiments import paper, stats, stored
 from pursuit.experiments.grid import SENSITIVITY_EPS, SENSITIVITY_SIGMA, Cell, cells
 from pursuit.experiments.stats import fmt_ci
 
@@ -41,7 +41,7 @@ def per_seed(
     for s in seeds:
         path = folder / f"{cell.name(s)}.csv"
         if path.is_file():
-            x = pd.read_csv(path, usecols=[column])[column].to_numpy(np.float64)
+            x = stored.numbers(path, [column], "pursuit reproduce")[column].to_numpy(np.float64)
             vals.append(scale * float(np.nanmean(x)) if np.isfinite(x).any() else math.nan)
     return vals
 

@@ -7,7 +7,9 @@ seeds (:func:`pursuit.experiments.stats.mean_intervals`; none with one seed).
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -15,10 +17,12 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from pursuit.experiments import paper
+from pursuit.experiments import paper, stored
 from pursuit.experiments.figures import COLORS
-from pursuit.experiments.robustness import COLUMNS, FAMILIES
+from pursuit.experiments.players import METRICS
+from pursuit.experiments.robustness import COLUMNS, FAMILIES, SIDES
 from pursuit.experiments.stats import fmt_ci, mean_intervals
+from pursuit.policies.perturb import PGD_KINDS
 
 #: Panel order: the families, the worst attack right after the attacks.
 ORDER = (*FAMILIES[:6], "attack_worst", "shift")
@@ -52,12 +56,58 @@ AGGREGATED = (
 )
 
 
+def _variant(v: str, row: Mapping[str, Any]) -> str | None:
+    if row["family"] == "attack_pgd":
+        return None if v in PGD_KINDS else f"one of {', '.join(PGD_KINDS)} (attack_pgd's objective)"
+    if row["family"] == "shift":
+        return None if v else "a scenario field (the one shift changed)"
+    return None if v == "" else f"empty (a {row['family']} row has no variant)"
+
+
+#: What ``worst_of`` names in an attack_worst row: the attack (and PGD objective) that was
+#: worst (:func:`pursuit.experiments.robustness.with_worst_case`).
+WORST_OF = ("attack_sample", *(f"attack_pgd:{k}" for k in PGD_KINDS))
+
+
+def _worst_of(v: str, row: Mapping[str, Any]) -> str | None:
+    if row["family"] == "attack_worst":
+        return None if v in WORST_OF else f"one of {', '.join(WORST_OF)} (the worst attack)"
+    return None if v == "" else f"empty (a {row['family']} row names no worst attack)"
+
+
+#: ``robustness.csv`` as :func:`write_robustness` writes it.
+TABLE = stored.Table(
+    COLUMNS,
+    "pursuit robustness",
+    kinds={"level": "float", "seed": "int?", "episodes": "int"} | dict.fromkeys(METRICS, "float"),
+    checks={
+        "family": stored.one_of(("clean", *FAMILIES, "attack_worst")),
+        "variant": _variant,
+        "level": stored.nonneg,
+        "algorithm": stored.name,
+        "seed": stored.seed,
+        "run": stored.name,
+        "side": stored.one_of(tuple(SIDES)),
+        "opponent": stored.name,
+        "episodes": stored.positive,
+        "success_rate": stored.rate,
+        "first_capture_step": stored.nan_or_nonneg,
+        "capture_events": stored.nonneg,
+        "return_pursuers": stored.finite,
+        "return_evaders": stored.finite,
+        "collision_rate_pursuers": stored.rate,
+        "collision_rate_evaders": stored.rate,
+        "worst_of": _worst_of,
+    },
+)
+
+
 def read_robustness(path: str | Path) -> pd.DataFrame:
-    """``robustness.csv`` back as written (empty text cells stay empty strings)."""
-    text = {"family", "variant", "algorithm", "run", "side", "opponent", "worst_of"}
-    types: dict[str, str] = {c: "str" for c in text} | {"seed": "Int64"}
-    df = pd.read_csv(path, dtype=types, float_precision="round_trip")
-    return df.fillna({c: "" for c in text})[list(COLUMNS)]
+    """``robustness.csv`` back as written (empty text cells stay empty strings), checked:
+    one not as :func:`write_robustness` writes it (a column missing, a row cut short, an
+    unknown family, a rate outside [0, 1], ...) is a UsageError naming the file, the line,
+    the column, the value and what is allowed."""
+    return TABLE.read(path)
 
 
 def aggregate(df: pd.DataFrame) -> pd.DataFrame:

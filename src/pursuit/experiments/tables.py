@@ -15,7 +15,8 @@ from pathlib import Path
 
 import pandas as pd
 
-from pursuit.experiments import paper
+from pursuit.errors import UsageError
+from pursuit.experiments import paper, stored
 from pursuit.experiments.grid import exp_pairs, run_name
 from pursuit.experiments.stats import estimates, fmt_ci
 from pursuit.training.runs import read_metrics
@@ -113,6 +114,10 @@ def training_table(
     return _long(cells)
 
 
+#: The columns of a stored per-episode evaluation (``eval/exp4``, ``eval/exp5``) a table uses.
+EPISODE_COLUMNS = ("success", "first_capture_step")
+
+
 def eval_table(out: Path, exp: str, seeds: list[int]) -> pd.DataFrame:
     """Table 6 (exp4: exp1 policies) or Table 7 (exp5: exp2 policies), from stored evaluations."""
     train_exp = "exp1" if exp == "exp4" else "exp2"
@@ -125,7 +130,7 @@ def eval_table(out: Path, exp: str, seeds: list[int]) -> pd.DataFrame:
         for s in seeds:
             path = out / "eval" / exp / f"{run_name(p, e, s)}.csv"
             if path.is_file():
-                ev = pd.read_csv(path, float_precision="round_trip")
+                ev = stored.numbers(path, EPISODE_COLUMNS, "pursuit reproduce")
                 rate = 100.0 * float(ev["success"].mean())
                 vals[s] = (
                     rate if exp == "exp4" else 100.0 - rate,
@@ -155,10 +160,28 @@ def exp3_table(out: Path, seeds: list[int]) -> pd.DataFrame:
         for s in seeds:
             path = out / "eval" / "exp3" / f"{run_name(p, e, s)}.json"
             if path.is_file():
-                first = json.loads(path.read_text())["metrics"]["first_capture_step"]
-                vals[s] = math.nan if first is None else float(first)
+                vals[s] = _first_capture(path)
         cells.append(("first_capture_step", p, vals, float(paper.EXP3_STEPS[p])))
     return _long(cells)
+
+
+def _first_capture(path: Path) -> float:
+    """``metrics.first_capture_step`` of an exp3 evaluation's JSON (NaN: no capture)."""
+    data = stored.read_json(path)
+    metrics = data.get("metrics") if isinstance(data, dict) else None
+    if not isinstance(metrics, dict) or "first_capture_step" not in metrics:
+        raise UsageError(
+            f"{path}: no metrics.first_capture_step (not as pursuit reproduce writes it)"
+        )
+    first = metrics["first_capture_step"]
+    if first is None:
+        return math.nan
+    if type(first) not in (int, float) or not 0 <= first < math.inf:
+        raise UsageError(
+            f"{path}: metrics.first_capture_step is {json.dumps(first)}; allowed: a number "
+            ">= 0 or null (not as pursuit reproduce writes it)"
+        )
+    return float(first)
 
 
 # ------------------------------------------------------------------------ rendering
