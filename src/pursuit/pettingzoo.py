@@ -28,7 +28,13 @@ from pursuit.config import ScenarioConfig, load_scenario
 from pursuit.env.metrics import episode_metrics, episode_record
 from pursuit.env.state import EnvState
 from pursuit.env.terminal import terminal_state
-from pursuit.env.vector import ActionError, VecEnv, shared_observation_space
+from pursuit.env.vector import (
+    ActionError,
+    VecEnv,
+    describe,
+    real_array,
+    shared_observation_space,
+)
 from pursuit.errors import UsageError
 
 __all__ = ["PursuitParallelEnv", "parallel_env"]
@@ -161,14 +167,11 @@ class PursuitParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
             )
         joint = np.empty((1, len(self.possible_agents), 2))
         for i, agent in enumerate(self.possible_agents):
-            try:
-                v = np.asarray(actions[agent], dtype=np.float64)
-            except (TypeError, ValueError):
-                v = np.empty(0)
-            if v.shape != (2,):
+            v = real_array(actions[agent])
+            if v is None or v.shape != (2,):
                 raise ActionError(
-                    f"actions[{agent!r}] = {actions[agent]!r}: expected 2 numbers "
-                    "(force x, y) in [-1, 1]"
+                    f"actions[{agent!r}] = {describe(actions[agent])}: expected 2 numbers "
+                    "(force x, y; real, in [-1, 1])"
                 )
             joint[0, i] = v
         return joint  # range and finiteness are checked by VecEnv.step

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -318,6 +319,51 @@ def test_bad_action_values_name_the_env_and_agent(env4, value, env, agent):
     shown = [str(v) for v in value if not math.isfinite(v) or abs(v) > 1]
     assert all(s in msg for s in shown), msg
     assert env4.state is before  # nothing was stepped
+
+
+@pytest.mark.parametrize(
+    ("actions", "given"),
+    [
+        ("abc", "'abc'"),
+        (None, "None"),
+        (np.zeros((4, 4, 2), dtype=complex), "ndarray of complex128, shape (4, 4, 2)"),
+        ([[0.0, 0.0], [0.0]], "[[0.0, 0.0], [0.0]]"),  # ragged
+        (np.full((4, 4, 2), "x"), "ndarray of <U1, shape (4, 4, 2)"),
+        (np.zeros((4, 4, 2), dtype=object), "ndarray of object, shape (4, 4, 2)"),
+    ],
+)
+def test_actions_that_are_not_real_numbers(env4, actions, given):
+    """Text, complex numbers (once cut to their real part with a ComplexWarning), ragged
+    lists and objects: an ActionError naming ``actions``, what was given and what is
+    expected, never NumPy's TypeError/ValueError; nothing is stepped."""
+    before = env4.state
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no ComplexWarning on the way
+        with pytest.raises(ActionError) as info:
+            env4.step(actions)
+    msg = str(info.value)
+    assert msg.startswith(f"actions: {given} is not an array of real numbers; "), msg
+    assert "float array of shape (4, 4, 2)" in msg and "[-1, 1]" in msg and "\n" not in msg
+    assert env4.state is before
+
+
+def test_actions_keyed_by_team_say_how_to_join_them(env4):
+    """Observations come keyed by team; actions so keyed are a plausible slip: the error says
+    how to build the one (E, N, 2) array (pursuers first)."""
+    per_team = {"pursuer": np.zeros((4, 3, 2)), "evader": np.zeros((4, 1, 2))}
+    with pytest.raises(ActionError) as info:
+        env4.step(per_team)
+    msg = str(info.value)
+    assert msg.startswith("actions: a dict with keys 'pursuer', 'evader'; expected one float")
+    assert "(4, 4, 2)" in msg and "not one array per team" in msg
+    assert "np.concatenate([actions['pursuer'], actions['evader']], axis=1)" in msg
+    env4.step(np.concatenate([per_team["pursuer"], per_team["evader"]], axis=1))  # as said
+
+
+def test_integer_bool_and_list_actions_are_still_accepted(env4):
+    env4.step(np.zeros((4, 4, 2), dtype=np.int8))
+    env4.step(np.zeros((4, 4, 2), dtype=bool))
+    env4.step([[[0, 0]] * 4] * 4)
 
 
 def test_actions_on_the_boundary_are_accepted(env4):

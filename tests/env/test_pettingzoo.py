@@ -148,6 +148,9 @@ def test_render() -> None:
         ({"evader_0": [np.nan, 0.0]}, r"evader_0.*finite"),
         ({"pursuer_0": [0.1, 0.2, 0.3]}, r"pursuer_0.*expected 2 numbers"),
         ({"pursuer_0": "left"}, r"pursuer_0.*expected 2 numbers"),
+        # a complex array was once cut to its real part (NumPy's ComplexWarning) and played
+        ({"pursuer_0": np.array([0.5 + 1j, 0.0])}, r"'pursuer_0'\] = ndarray of complex128"),
+        ({"pursuer_0": {"x": 0.0, "y": 0.0}}, r"pursuer_0.*expected 2 numbers.*real"),
         ({"pursuer_9": [0.0, 0.0]}, r"unknown or finished agents \['pursuer_9'\]"),
     ],
 )

@@ -7,6 +7,7 @@ in :mod:`pursuit.pettingzoo`.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 import gymnasium
@@ -25,15 +26,54 @@ from pursuit.seeding import check_seed
 MAX_ENVS = 1 << 20
 
 
+def real_array(value: Any) -> np.ndarray | None:
+    """``value`` as a float64 array when it holds real numbers (floats, integers or bools:
+    a list, an array, a CPU tensor), else None (text, complex numbers, dicts, ragged lists,
+    objects) — never a complex number silently cut to its real part."""
+    if isinstance(value, str | bytes | Mapping):
+        return None
+    try:
+        a = np.asarray(value)
+    except (TypeError, ValueError, RuntimeError):  # ragged lists; a CUDA or grad tensor
+        return None
+    return a.astype(np.float64) if a.dtype.kind in "biuf" else None
+
+
+def describe(value: Any) -> str:
+    """A one-line description of a value given as actions, for an error message."""
+    if isinstance(value, Mapping):
+        return f"a {type(value).__name__} with keys {', '.join(map(repr, value))}"
+    dtype, shape = getattr(value, "dtype", None), getattr(value, "shape", None)
+    if dtype is not None and shape is not None:  # an array or a tensor: not its numbers
+        return f"{type(value).__name__} of {dtype}, shape {tuple(shape)}"
+    shown = " ".join(repr(value).split())
+    return shown if len(shown) <= 60 else shown[:57] + "..."
+
+
 def check_actions(actions: Any, num_envs: int, names: tuple[str, ...]) -> np.ndarray:
     """``actions`` as a float64 (E, N, 2) array, or an ActionError saying what is wrong."""
-    a = np.asarray(actions, dtype=np.float64)
     want = (num_envs, len(names), 2)
-    if a.shape != want:
+    expected = (
+        f"expected one float array of shape {want} (envs, agents {', '.join(names)}, "
+        "force x/y) in [-1, 1]"
+    )
+    if isinstance(actions, Mapping):  # a plausible slip: the observations are keyed by team
+        teams = list(dict.fromkeys(n.rsplit("_", 1)[0] for n in names))
+        parts = ", ".join(f"actions[{t!r}]" for t in teams)
         raise ActionError(
-            f"actions: shape {a.shape}, expected {want} "
-            f"(envs, agents {', '.join(names)}, force x/y)"
+            f"actions: {describe(actions)}; {expected}, not one array per team: join the team "
+            f"arrays along the agent axis in team order, np.concatenate([{parts}], axis=1)"
         )
+    a = real_array(actions)
+    if a is None:
+        hint = ""
+        if type(actions).__name__ == "Tensor":
+            hint = " (a tensor that requires grad or is on a GPU: pass t.detach().cpu().numpy())"
+        raise ActionError(
+            f"actions: {describe(actions)} is not an array of real numbers{hint}; {expected}"
+        )
+    if a.shape != want:
+        raise ActionError(f"actions: shape {a.shape}, {expected}")
     bad = ~np.isfinite(a).all(axis=-1) | (np.abs(a) > 1.0 + 1e-6).any(axis=-1)
     if bad.any():
         e, i = (int(v) for v in np.argwhere(bad)[0])
