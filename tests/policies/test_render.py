@@ -255,3 +255,30 @@ def test_the_animation_title_fits_its_frame() -> None:
     box, frame = ax.title.get_window_extent(), fig.bbox
     assert box.x0 >= 0 and box.x1 <= frame.width and box.y1 <= frame.height, (box, frame)
     assert not box.overlaps(ax.get_window_extent())  # above the arena, not on it
+
+
+@pytest.mark.parametrize("under", ["", "sub"])
+def test_an_out_at_or_under_a_file_is_refused_before_playing(
+    tmp_path: Path, monkeypatch, under: str
+) -> None:
+    """record_players / render_players / render_trajectory refuse an ``out`` that is (or is
+    under) a file as the CLI's --out check does: a UsageError (exit 2), not pathlib's
+    FileExistsError after the episodes were played."""
+    afile = tmp_path / "afile"
+    afile.write_text("not a folder\n")
+    out = afile / under if under else afile
+    played: list[int] = []
+    monkeypatch.setattr("pursuit.policies.render._play", lambda *a: played.append(1))
+    want = f"--out: cannot write {out}: {afile} is a file, not a folder"
+    with pytest.raises(UsageError) as info:
+        record_players(episodes=1, out=out, progress=False)
+    assert str(info.value) == want
+    with pytest.raises(UsageError) as info:
+        render_players(out=out)
+    assert str(info.value) == want
+    npz = _traj(max_steps=3).save(tmp_path / "trajectory-0.npz")
+    with pytest.raises(UsageError) as info:
+        render_trajectory(npz, out=out)
+    assert str(info.value) == want
+    assert not played  # refused before any work
+    assert afile.read_text() == "not a folder\n"

@@ -17,6 +17,7 @@ from typing import Any
 from pursuit.config import ScenarioConfig
 from pursuit.env.metrics import json_ready
 from pursuit.errors import UsageError
+from pursuit.outputs import check_output
 from pursuit.policies.draw import animate as write_animation
 from pursuit.policies.draw import plot_trajectories, save_figure
 from pursuit.policies.rollout import Trajectory, _label, rollout, team_players
@@ -103,6 +104,7 @@ def record_players(
 
     episodes = check_episodes(episodes, MAX_RECORDED)
     out = Path(out)
+    check_output(out, "--out")  # a file at or above it: refused before playing, as the CLI does
     trajs, files = [], []
     for k in tqdm(range(episodes), desc="rollout", unit="ep", disable=not progress, leave=False):
         traj = _play(pursuers, evaders, scenario, overrides, seed, k, checkpoint)
@@ -145,6 +147,7 @@ def render_players(
     the first trained player's, else ``paper``; run folders load as
     :func:`pursuit.load_policy` with ``checkpoint``. Prints a one-line summary and where the
     files went."""
+    check_output(out, "--out")  # before playing, as the CLI does
     traj = _play(pursuers, evaders, scenario, overrides, seed, episode, checkpoint)
     stem = f"trajectory-{episode}"
     return _draw(traj, Path(out), f"{stem}.png", f"{stem}.gif", animate)
@@ -158,6 +161,7 @@ def render_trajectory(
     path = Path(path)
     if not path.is_file():
         raise UsageError(f"--trajectory {path}: no such file (record one with pursuit rollout)")
+    check_output(out, "--out")
     try:
         traj = Trajectory.load(path)
     except UsageError as exc:
