@@ -343,3 +343,25 @@ def test_config_show_prints_loadable_toml(tmp_path: Path, capsys) -> None:
         "smoke",
         overrides={"learner": {"gamma": 0.9}, "scenario": {"preset": "exp3", "num_obstacles": 3}},
     )
+
+
+@pytest.mark.parametrize(
+    ("argv", "says"),
+    [
+        (["report", "{missing}"], "no such folder (give the --out folder of pursuit reproduce"),
+        (["report", "{file}"], "is a file, not a folder"),
+        (["report", "{folder}"], "no reproduce.json — not a reproduction folder"),
+        (
+            ["render", "--trajectory", "{folder}", "--out", "{folder}/o"],
+            "is a folder, not a trajectory",
+        ),
+        (["replay", "--trajectory", "{folder}"], "a folder, not a trajectory file"),
+    ],
+)
+def test_a_path_of_the_wrong_kind_is_named_as_what_it_is(tmp_path, capsys, argv, says) -> None:
+    (tmp_path / "f").write_text("x")
+    (tmp_path / "d").mkdir()
+    names = {"missing": tmp_path / "m", "file": tmp_path / "f", "folder": tmp_path / "d"}
+    assert main([a.format(**names) for a in argv]) == 2
+    err = capsys.readouterr().err
+    assert says in err and "Traceback" not in err

@@ -83,6 +83,11 @@ def rebuild(out: str | Path) -> list[Path]:
     from pursuit.experiments.robustness_view import rebuild_robustness
 
     out = Path(out)
+    if not out.is_dir():
+        what = "is a file, not a folder" if out.exists() else "no such folder"
+        raise UsageError(
+            f"{out}: {what} (give the --out folder of pursuit reproduce, robustness or crossplay)"
+        )
     if (out / "reproduce.json").is_file():
         return [build_report(out)]
     paths: list[Path] = []

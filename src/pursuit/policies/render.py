@@ -160,7 +160,8 @@ def render_trajectory(
     and, if ``animate``, ``<name>.gif`` in ``out``."""
     path = Path(path)
     if not path.is_file():
-        raise UsageError(f"--trajectory {path}: no such file (record one with pursuit rollout)")
+        what = "is a folder, not a trajectory file" if path.is_dir() else "no such file"
+        raise UsageError(f"--trajectory {path}: {what} (record one with pursuit rollout)")
     check_output(out, "--out")
     try:
         traj = Trajectory.load(path)

@@ -263,6 +263,9 @@ def replay_players(
     if trajectories:
         if pursuers is not None or evaders is not None:
             raise UsageError("replay: give --trajectory, or --pursuers-from/--evaders-from")
+        folders = [str(p) for p in trajectories if Path(p).is_dir()]
+        if folders:
+            raise UsageError(f"--trajectory: a folder, not a trajectory file: {', '.join(folders)}")
         missing = [str(p) for p in trajectories if not Path(p).is_file()]
         if missing:
             raise UsageError(f"--trajectory: no such file: {', '.join(missing)}")
