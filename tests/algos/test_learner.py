@@ -82,6 +82,18 @@ def _brute_force_attack(lrn: Learner, obs: dict[str, np.ndarray], gen: torch.Gen
     return out
 
 
+def _acts_as_brute_force(lrn: Learner, obs: dict[str, np.ndarray]) -> np.ndarray:
+    """The learner's training-time actions, checked against :func:`_brute_force_attack`
+    drawing from a copy of its attack generator."""
+    gen = torch.Generator().manual_seed(0)
+    gen.set_state(lrn.attack_gen.get_state())
+    with torch.no_grad():
+        expect = _brute_force_attack(lrn, obs, gen)
+        got = lrn.act(obs, explore=True)
+    np.testing.assert_allclose(got, expect.numpy(), rtol=0, atol=1e-5)
+    return got
+
+
 @pytest.mark.parametrize("candidates", [1, 8])
 def test_state_attack_acts_on_the_lowest_target_q_candidate_with_clean_others(
     candidates: int,
@@ -92,12 +104,7 @@ def test_state_attack_acts_on_the_lowest_target_q_candidate_with_clean_others(
             for p in team.critic.parameters():
                 p.add_(torch.randn(p.shape, generator=torch.Generator().manual_seed(5)))
     obs = _obs(lrn)
-    gen = torch.Generator().manual_seed(0)
-    gen.set_state(lrn.attack_gen.get_state())
-    with torch.no_grad():
-        expect = _brute_force_attack(lrn, obs, gen)
-        got = lrn.act(obs, explore=True)
-    np.testing.assert_allclose(got, expect.numpy(), rtol=0, atol=1e-5)
+    got = _acts_as_brute_force(lrn, obs)
     # With one noisy copy the attack keeps the true observation about half of the time (so a
     # learner that dropped it from the candidates fails above), and moves the others.
     moved = (np.abs(got - lrn.act(obs)).max(axis=-1) > 1e-6).mean()
@@ -112,12 +119,7 @@ def test_state_attack_scores_with_a_local_critic_too() -> None:
     for team in lrn.teams.values():
         team.spec = replace(team.spec, acting="state_attack")
     obs = _obs(lrn)
-    gen = torch.Generator().manual_seed(0)
-    gen.set_state(lrn.attack_gen.get_state())
-    with torch.no_grad():
-        expect = _brute_force_attack(lrn, obs, gen)
-        got = lrn.act(obs, explore=True)
-    np.testing.assert_allclose(got, expect.numpy(), rtol=0, atol=1e-5)
+    got = _acts_as_brute_force(lrn, obs)
     assert (np.abs(got - lrn.act(obs)).max(axis=-1) > 1e-6).mean() > 0.9
 
 
