@@ -499,6 +499,12 @@ def test_report_on_a_damaged_reproduce_json_exits_2_naming_it(
     assert err.startswith(f"pursuit: error: {meta}: {says}"), err
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert not (tmp_path / "report.md").exists()
+    # reproduce itself reads it before training anything (no runs/ folder made)
+    argv = ["reproduce", "exp3", "--scale", "smoke", "--out", str(tmp_path), "--no-progress"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert f"{meta}: {says}" in err and "Traceback" not in err, err
+    assert not (tmp_path / "runs").exists() and meta.read_text() == text
 
 
 def test_report_on_a_damaged_stored_evaluation_exits_2_naming_it(tmp_path: Path, capsys) -> None:

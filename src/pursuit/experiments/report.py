@@ -25,10 +25,10 @@ def _meta(out: Path) -> dict:
             f"{out}: no reproduce.json — not a reproduction folder "
             "(run `pursuit reproduce ... --out DIR` first)"
         )
-    return _checked_meta(path, stored.read_json(path))
+    return checked_meta(path, stored.read_json(path))
 
 
-def _checked_meta(path: Path, meta: object) -> dict:
+def checked_meta(path: Path, meta: object) -> dict:
     """``reproduce.json``'s contents when they are what ``pursuit reproduce`` writes (an
     object with ``experiments``, ``scale`` and ``seeds``); else a UsageError naming the file,
     the key, what it holds and what is allowed."""

@@ -381,7 +381,7 @@ def _record_time(
     ``evaluation`` None: the call was stopped by a signal (``"stopped": true``) before it
     finished, after ``total`` seconds."""
     meta_path = out / "reproduce.json"
-    meta = json.loads(meta_path.read_text())
+    meta = _stored_meta(meta_path)
     call: dict[str, Any] = {"experiments": exps, "wall_s": round(total, 1)}
     if evaluation is None:
         call["stopped"] = True
@@ -394,6 +394,15 @@ def _record_time(
     meta_path.write_text(json.dumps(meta, indent=2))
 
 
+def _stored_meta(path: Path) -> dict[str, Any]:
+    """``reproduce.json`` as an earlier call wrote it; a damaged one is a UsageError naming
+    it (:func:`pursuit.experiments.report.checked_meta`), before anything is trained."""
+    from pursuit.experiments.report import checked_meta
+    from pursuit.experiments.stored import read_json
+
+    return checked_meta(path, read_json(path))
+
+
 def _record_request(out: Path, exps: list[str], scale: str, seeds: int, version: str) -> list[int]:
     """Write ``reproduce.json`` (what was asked, merged with earlier calls: keys this
     function does not own, such as a hand-written ``"note"``, are kept); the seeds."""
@@ -401,7 +410,7 @@ def _record_request(out: Path, exps: list[str], scale: str, seeds: int, version:
     seed_list = list(range(seeds))
     meta: dict[str, Any] = {"experiments": exps, "scale": scale, "seeds": seed_list}
     if meta_path.is_file():  # a later call may add experiments or seeds, never change the scale
-        old = json.loads(meta_path.read_text())
+        old = _stored_meta(meta_path)
         meta = {**old, **meta}
         if old.get("scale") != scale:
             raise UsageError(
