@@ -36,7 +36,7 @@ def real_array(value: Any) -> np.ndarray | None:
         a = np.asarray(value)
     except (TypeError, ValueError, RuntimeError):  # ragged lists; a CUDA or grad tensor
         return None
-    return a.astype(np.float64) if a.dtype.kind in "biuf" else None
+    return a.astype(np.float64, copy=False) if a.dtype.kind in "biuf" else None
 
 
 def describe(value: Any) -> str:
