@@ -68,6 +68,48 @@ def test_a_file_met_while_creating_an_output_is_bad_input_not_a_bug(
     assert "Traceback" not in err and "internal error" not in err
 
 
+def _fake_run(folder: Path) -> dict[Path, str]:
+    """A run folder's files as training leaves them (their content does not matter here)."""
+    (folder / "checkpoints").mkdir(parents=True)
+    files = {folder / name: f"{name} of the run\n" for name in ("config.toml", "metrics.csv")}
+    for path, text in files.items():
+        path.write_text(text)
+    return files
+
+
+#: Every writer aimed at a run's own file (file outputs) or its checkpoints/ (folders).
+INTO_RUN = {
+    **{k: [a.replace("OUT", "OUT/checkpoints") for a in v] for k, v in WRITERS.items()},
+    "evaluate": [a.replace("OUT/x.json", "OUT/metrics.csv") for a in WRITERS["evaluate"]],
+    "replay": [a.replace("OUT/r.html", "OUT/config.toml") for a in WRITERS["replay"]],
+}
+
+
+@pytest.mark.parametrize("name", list(INTO_RUN))
+def test_an_output_onto_a_runs_own_files_is_refused(
+    name: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """`evaluate --json run/metrics.csv` would have replaced the training record with a
+    summary; render/rollout/… into run/checkpoints/ would have mixed files into it."""
+    run = tmp_path / "run"
+    files = _fake_run(run)
+    argv = [a.replace("OUT", str(run)) for a in INTO_RUN[name]]
+    assert main(argv) == 2
+    out, err = capsys.readouterr()
+    assert "which training keeps; writing there would destroy the run's record" in err, err
+    assert "Traceback" not in err and out == ""
+    assert all(path.read_text() == text for path, text in files.items())
+    assert list((run / "checkpoints").iterdir()) == []
+
+
+def test_an_output_beside_a_runs_files_is_written(tmp_path: Path, capsys) -> None:
+    run = tmp_path / "run"
+    _fake_run(run)
+    argv = ["evaluate", *PLAY, "--episodes", "2", "--no-progress", "--json", str(run / "s.json")]
+    assert main(argv) == 0
+    assert (run / "s.json").is_file()
+
+
 # ------------------------------------------------------------------------- unknown options
 @pytest.mark.parametrize(
     ("argv", "usage", "hint"),
@@ -106,6 +148,24 @@ def test_a_clean_stop_is_not_printed_as_an_error(monkeypatch, capsys) -> None:
     assert main(["rollout", "--out", "unused"]) == 75
     err = capsys.readouterr().err
     assert err == "pursuit: stopped by SIGINT at episode 3; checkpoint c verified\n"
+
+
+def test_an_error_under_a_progress_bar_starts_its_own_line(monkeypatch, capsys) -> None:
+    import sys
+
+    from tqdm.auto import tqdm
+
+    from pursuit.errors import UsageError
+
+    def failing(args: object) -> int:
+        bar = tqdm(total=10, desc="crossplay", file=sys.stderr)
+        bar.update(3)
+        raise UsageError("--runs r: damaged")
+
+    monkeypatch.setattr("pursuit.cli._cmd_rollout", failing)
+    assert main(["rollout", "--out", "unused"]) == 2
+    err = capsys.readouterr().err
+    assert "crossplay" in err and err.endswith("\npursuit: error: --runs r: damaged\n"), err
 
 
 # ------------------------------------------------------------------------- --config

@@ -38,6 +38,14 @@ def __getattr__(name: str) -> Any:
     raise AttributeError(f"module 'pursuit' has no attribute {name!r}")
 
 
+def __dir__() -> list[str]:
+    """The public names (the lazy ones included) and the subpackages, as ``help`` and tab
+    completion should list them, without the typing helpers this file imports."""
+    import pkgutil
+
+    return sorted({*__all__, *(m.name for m in pkgutil.iter_modules(__path__))})
+
+
 __all__ = [
     "ActionError",
     "CheckpointError",

@@ -1005,6 +1005,15 @@ def _given_flags(parser: argparse.ArgumentParser, argv: Sequence[str]) -> frozen
     return frozenset(names)
 
 
+def _close_bars() -> None:
+    """Close the progress bars a stop or an error left open, so that its message starts on
+    a line of its own instead of after a half-drawn bar."""
+    std = sys.modules.get("tqdm.std")
+    for bar in list(getattr(getattr(std, "tqdm", None), "_instances", ())):
+        with contextlib.suppress(Exception):
+            bar.close()
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     from pursuit.errors import Interrupted
     from pursuit.outputs import check_output, clash_message
@@ -1025,12 +1034,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             check_output(path, flag, kind)
         return int(handler(args) or 0)
     except KeyboardInterrupt:
+        _close_bars()
         print("pursuit: interrupted", file=sys.stderr)
         return 130
     except Interrupted as exc:  # a requested stop, saved: not an error
+        _close_bars()
         print(f"pursuit: {user_message(exc)}", file=sys.stderr)
         return exit_code(exc) or EXIT_INTERNAL
     except Exception as exc:
+        _close_bars()
         code = exit_code(exc)
         clash = clash_message(exc, {f: p for f, (p, _) in outputs.items()})
         if clash is not None:

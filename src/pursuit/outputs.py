@@ -15,9 +15,37 @@ from typing import Literal
 
 from pursuit.errors import UsageError
 
-__all__ = ["blocking_part", "check_output", "clash_message"]
+__all__ = ["RUN_FILES", "blocking_part", "check_output", "clash_message", "run_file"]
 
 Kind = Literal["folder", "file"]
+
+#: The files of a run folder (:mod:`pursuit.training.runs`: its config, metrics, timing,
+#: DONE mark and lock) and of the folders that hold runs (a seed batch's ``batch.json``, a
+#: reproduction's ``reproduce.json``): another output written onto one would destroy what
+#: it records, so :func:`check_output` refuses it.
+RUN_FILES = frozenset(
+    {"config.toml", "metrics.csv", "timing.json", "DONE", ".lock", "batch.json", "reproduce.json"}
+)
+#: A folder holding one of these is a run folder or a folder of runs.
+RUN_MARKS = ("config.toml", "batch.json", "reproduce.json")
+#: A run folder's subfolders that only training writes.
+RUN_SUBFOLDERS = ("checkpoints", "tb")
+
+
+def _holds_runs(folder: Path) -> bool:
+    return any((folder / mark).is_file() for mark in RUN_MARKS)
+
+
+def run_file(path: str | os.PathLike[str]) -> str | None:
+    """What of a run ``path`` would overwrite or add to (its ``metrics.csv``, its
+    ``checkpoints/`` folder …), or None when it is no part of one that training keeps."""
+    p = Path(os.path.abspath(path))
+    if p.name in RUN_FILES and _holds_runs(p.parent):
+        return f"{p.parent}'s {p.name}"
+    for part in (p, *p.parents):
+        if part.name in RUN_SUBFOLDERS and (part.parent / RUN_MARKS[0]).is_file():
+            return f"the {part.name}/ folder of the run {part.parent}"
+    return None
 
 
 def blocking_part(path: str | os.PathLike[str], kind: Kind = "folder") -> str | None:
@@ -37,10 +65,17 @@ def blocking_part(path: str | os.PathLike[str], kind: Kind = "folder") -> str | 
 
 def check_output(path: str | os.PathLike[str], flag: str, kind: Kind = "folder") -> None:
     """Raise :class:`UsageError` (exit 2) naming ``flag`` when ``path`` cannot be created
-    as a ``kind`` (:func:`blocking_part`); call it before any work starts."""
+    as a ``kind`` (:func:`blocking_part`), or is a file or folder of a run that only
+    training writes (:func:`run_file`); call it before any work starts."""
     why = blocking_part(path, kind)
     if why is not None:
         raise UsageError(f"{flag}: cannot write {path}: {why}")
+    ours = run_file(path)
+    if ours is not None:
+        raise UsageError(
+            f"{flag}: {path} is {ours}, which training keeps; writing there would destroy "
+            f"the run's record: choose another {kind}"
+        )
 
 
 def clash_message(exc: BaseException, outputs: dict[str, str]) -> str | None:

@@ -37,7 +37,7 @@ BAD = [
     # wrong types
     (dict(num_pursuers="3"), "num_pursuers", ["expected an integer", "'3'"]),
     (dict(num_pursuers=2.5), "num_pursuers", ["expected an integer", "2.5"]),
-    (dict(num_pursuers=True), "num_pursuers", ["expected an integer", "True"]),
+    (dict(num_pursuers=True), "num_pursuers", ["expected an integer, got true"]),
     (dict(dt="fast"), "dt", ["expected a number", "'fast'"]),
     (dict(sensors_see_walls="yes"), "sensors_see_walls", ["expected true or false", "'yes'"]),
     (dict(pursuer=3), "pursuer", ["expected a table", "3"]),

@@ -122,3 +122,12 @@ def test_vecenv_refuses_what_is_no_scenario_config_pointing_to_make_vec_env(
     text = str(info.value)
     assert text.startswith(f"config: {config!r} ({type(config).__name__}) is not a ScenarioConfig")
     assert hint in text
+
+
+def test_the_package_lists_its_public_names_not_its_typing_helpers() -> None:
+    names = dir(pursuit)
+    assert set(pursuit.__all__) <= set(names)  # the lazy ones (evaluate, load_policy) too
+    assert {"env", "policies", "experiments"} <= set(names)
+    assert not {"Any", "TYPE_CHECKING", "annotations", "_LAZY"} & set(names)
+    for name in pursuit.__all__:
+        assert getattr(pursuit, name) is not None

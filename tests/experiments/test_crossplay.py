@@ -232,6 +232,13 @@ def test_a_reproduction_evaluates_only_its_new_pairs(as_reproduction, tmp_path, 
     assert asked == [7]  # its row of pairs (it plays no evader)
     assert csv.read_bytes() == (whole / "eval" / "crossplay" / "crossplay.csv").read_bytes()
 
+    # a damaged CSV that is not stale is refused naming it, not a pandas error (exit 1)
+    stamp = csv.stat().st_mtime_ns
+    csv.write_text(csv.read_text().replace("pursuers,", "pursuer,", 1))
+    os.utime(csv, ns=(stamp, stamp))
+    with pytest.raises(UsageError, match=r"crossplay\.csv"):
+        evaluations.crossplay(grown, [0, 1], episodes=3, log=lambda _: None)
+
 
 # --------------------------------------------------------------------------- what a group is
 def _copy_with(src: Path, dst: Path, **train: object) -> Path:

@@ -532,6 +532,13 @@ def test_a_reproduction_evaluates_only_its_new_and_retrained_runs(
     assert evaluated == ["p-imddpg_e-maddpg_s0"]
     assert csv.read_bytes() == (whole / "eval" / "robust" / "pursuers.csv").read_bytes()
 
+    # a damaged CSV that is not stale is refused naming it, not a pandas error (exit 1)
+    stamp = csv.stat().st_mtime_ns
+    csv.write_text(csv.read_text().replace("run,", "rnu,", 1))
+    os.utime(csv, ns=(stamp, stamp))
+    with pytest.raises(UsageError, match=r"pursuers\.csv"):
+        evaluations.robust(grown, [0, 1], episodes=3, log=said.append)
+
 
 GOOD_ROW = "clean,,0.0,maddpg,0,maddpg-0,pursuers,own,100,0.8,,0.0,0.0,0.0,0.0,0.0,"
 

@@ -130,7 +130,7 @@ TOML_CASES = [
         "[train]\nnum_envs = 2.5",
         ["train.num_envs:", "expected an integer", "2.5"],
     ),
-    ("train.seed-bool", "[train]\nseed = true", ["train.seed:", "expected an integer", "True"]),
+    ("train.seed-bool", "[train]\nseed = true", ["train.seed:", "expected an integer, got true"]),
     ("train.device-int", "[train]\ndevice = 3", ["train.device:", "expected a string", "3"]),
     (
         "learner.gamma-text",

@@ -9,12 +9,13 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import json
 import math
 import os
 import tomllib
 import types
 import typing
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -85,13 +86,41 @@ def as_int(value: Any) -> int | None:
     return None
 
 
+def toml_value(v: Any, text: Callable[[str], str] = json.dumps) -> str:
+    """``v`` spelled as TOML spells it (``true``, ``"text"``, ``[1, 2]``, ``{a = 1}``, ``inf``),
+    as config files are written; a value TOML cannot hold (None, an object) is shown by its
+    Python repr. ``text`` spells strings (:func:`shown` gives TOML's 'literal' form)."""
+    if isinstance(v, (bool, np.bool_)):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return text(v)
+    if isinstance(v, (float, np.floating)):
+        v = float(v)
+        if math.isnan(v):
+            return "nan"
+        return repr(v) if math.isfinite(v) else ("inf" if v > 0 else "-inf")
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(toml_value(x, text) for x in v) + "]"
+    if isinstance(v, Mapping):
+        return "{" + ", ".join(f"{k} = {toml_value(x, text)}" for k, x in v.items()) + "}"
+    return repr(v)
+
+
+def shown(v: Any) -> str:
+    """A value a user gave, as messages show it: TOML's spelling (``true``, not Python's
+    ``True``), strings in single quotes."""
+    return toml_value(v, repr)
+
+
 def check_bound(path: str, value: float, bound: Bound | None) -> None:
     if isinstance(value, float) and not math.isfinite(value):
         allowed = f"; allowed {bound.describe()}" if bound is not None else ""
         raise ConfigError(path, f"{value} is not a finite number{allowed}")
     if bound is not None and not bound.contains(value):
         allowed = bound.describe(integer=isinstance(value, int))
-        raise ConfigError(path, f"{value!r} is out of range; allowed {allowed}")
+        raise ConfigError(path, f"{shown(value)} is out of range; allowed {allowed}")
 
 
 def check_choice(path: str, value: Any, choices: tuple[str, ...] | None) -> None:
@@ -100,7 +129,8 @@ def check_choice(path: str, value: Any, choices: tuple[str, ...] | None) -> None
         return
     near = difflib.get_close_matches(str(value), choices, n=1)
     hint = f" (did you mean {near[0]!r}?)" if near else ""
-    raise ConfigError(path, f"{value!r} is not one of {', '.join(map(repr, choices))}{hint}")
+    allowed = ", ".join(map(repr, choices))
+    raise ConfigError(path, f"{shown(value)} is not one of {allowed}{hint}")
 
 
 # --------------------------------------------------------------------------- building
@@ -133,11 +163,11 @@ def _coerce(path: str, value: Any, tp: Any, bound: Bound | None) -> Any:
         if isinstance(value, tp):
             return value
         if not isinstance(value, Mapping):
-            raise ConfigError(path, f"expected a table, got {type(value).__name__} {value!r}")
+            raise ConfigError(path, f"expected a table, got {type(value).__name__} {shown(value)}")
         return build(tp, value, path)
     if tp is bool:
         if not isinstance(value, bool):
-            raise ConfigError(path, f"expected true or false, got {value!r}")
+            raise ConfigError(path, f"expected true or false, got {shown(value)}")
         return value
     if tp is int:
         # NumPy scalars count (stored as a plain int); bools (np.bool_ too) do not.
@@ -147,34 +177,36 @@ def _coerce(path: str, value: Any, tp: Any, bound: Bound | None) -> Any:
         elif isinstance(value, (float, np.floating)) and float(value).is_integer():
             value = int(value)
         else:
-            raise ConfigError(path, f"expected an integer, got {value!r}")
+            raise ConfigError(path, f"expected an integer, got {shown(value)}")
         check_bound(path, value, bound)
         return value
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-            raise ConfigError(path, f"expected a number, got {value!r}")
+            raise ConfigError(path, f"expected a number, got {shown(value)}")
         value = float(value)
         check_bound(path, value, bound)
         return value
     if tp is str:
         if not isinstance(value, str):
-            raise ConfigError(path, f"expected a string, got {value!r}")
+            raise ConfigError(path, f"expected a string, got {shown(value)}")
         return value
     if origin is tuple:
         args = get_args(tp)
         if isinstance(value, (str, bytes)) or not isinstance(value, (list, tuple)):
-            raise ConfigError(path, f"expected a list, got {value!r}")
+            raise ConfigError(path, f"expected a list, got {shown(value)}")
         if len(args) == 2 and args[1] is Ellipsis:
             return tuple(_coerce(f"{path}[{i}]", v, args[0], bound) for i, v in enumerate(value))
         if len(value) != len(args):
-            raise ConfigError(path, f"expected {len(args)} values, got {len(value)}: {value!r}")
+            raise ConfigError(
+                path, f"expected {len(args)} values, got {len(value)}: {shown(value)}"
+            )
         return tuple(
             _coerce(f"{path}[{i}]", v, a, bound) for i, (v, a) in enumerate(zip(value, args))
         )
     if origin in (dict, Mapping, typing.Mapping):
         key_t, val_t = get_args(tp)
         if not isinstance(value, Mapping):
-            raise ConfigError(path, f"expected a table, got {value!r}")
+            raise ConfigError(path, f"expected a table, got {shown(value)}")
         return types.MappingProxyType(
             {
                 _coerce(path, k, key_t, None): _coerce(f"{path}.{k}", v, val_t, bound)

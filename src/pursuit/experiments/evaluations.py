@@ -310,13 +310,10 @@ def _names_in_folder(
     os.utime(target, ns=(stat.st_atime_ns, stat.st_mtime_ns))
 
 
-def _held(target: Path, column: str, out: Path) -> set[str]:
-    """The players a stored CSV was computed from, named as :func:`relative_name` names
-    them."""
-    import pandas as pd
-
-    held = pd.read_csv(target, usecols=[column])[column].astype(str)
-    return {_stored(h, out) for h in held}
+def _held(stored: Any, column: str, out: Path) -> set[str]:
+    """The players of column ``column`` of a stored CSV (read by its validating reader: a
+    damaged file is refused naming it), named as :func:`relative_name` names them."""
+    return {_stored(h, out) for h in stored[column].astype(str)}
 
 
 def _stored(name: str, out: Path) -> str:
@@ -330,8 +327,10 @@ def _stored(name: str, out: Path) -> str:
 
 def _same_runs(target: Path, runs: Sequence[Path]) -> bool:
     """The CSV was computed from exactly these runs (a reproduction may add seeds)."""
+    from pursuit.experiments.robustness_view import read_robustness
+
     out = target.parents[2]
-    return _held(target, "run", out) == {relative_name(str(r), out) for r in runs}
+    return _held(read_robustness(target), "run", out) == {relative_name(str(r), out) for r in runs}
 
 
 def _share(part: Callable[[float], None], i: int, n: int) -> Callable[[float], None]:
@@ -422,7 +421,10 @@ def _kept_pairs(target: Path, out: Path, runs: Sequence[Path], episodes: int) ->
 
 
 def _crossplay_holds(target: Path, pursuers: Sequence[Path], evaders: Sequence[Path]) -> bool:
+    from pursuit.experiments.crossplay import read_crossplay
+
     out = target.parents[2]
     want_p = {relative_name(str(d), out) for d in pursuers} | set(SCRIPTED)
     want_e = {relative_name(str(d), out) for d in evaders} | set(SCRIPTED)
-    return _held(target, "pursuers", out) == want_p and _held(target, "evaders", out) == want_e
+    stored = read_crossplay(target)
+    return _held(stored, "pursuers", out) == want_p and _held(stored, "evaders", out) == want_e

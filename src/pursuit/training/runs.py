@@ -33,6 +33,7 @@ import numpy as np
 
 from pursuit.config import to_dict
 from pursuit.config.run import RunConfig, load_run
+from pursuit.config.schema import toml_value
 from pursuit.env.metrics import EPISODE_COLUMNS
 from pursuit.errors import FULL_DISK_ERRNOS, CheckpointError, DiskFull, FolderBusy, UsageError
 from pursuit.outputs import check_output
@@ -190,20 +191,6 @@ class FolderLock:
 
 
 # --------------------------------------------------------------------------- config
-def _toml_value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, str):
-        return json.dumps(v)
-    if isinstance(v, float):
-        if np.isnan(v):
-            return "nan"
-        return repr(v) if np.isfinite(v) else ("inf" if v > 0 else "-inf")
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    return str(v)
-
-
 def dump_toml(data: Mapping[str, Any], prefix: str = "") -> str:
     """A small TOML writer for config dicts (scalars, lists, nested tables; None omitted)."""
     lines, tables = [], []
@@ -213,7 +200,7 @@ def dump_toml(data: Mapping[str, Any], prefix: str = "") -> str:
         if isinstance(v, Mapping):
             tables.append((k, v))
         else:
-            lines.append(f"{k} = {_toml_value(v)}")
+            lines.append(f"{k} = {toml_value(v)}")
     out = ""
     if prefix:
         out += f"[{prefix}]\n"
