@@ -88,6 +88,8 @@ def smoke_argv(line: str) -> list[str]:
     if cmd == "reproduce":
         k = next(i for i, a in enumerate(argv) if a.startswith("--"))
         argv = [cmd, *SMOKE_EXPERIMENTS, *argv[k:], "--no-progress"]
+    if cmd == "compare":  # the committed results, wherever the test runs
+        argv = [str(README.parent / a) if a.startswith("docs/") else a for a in argv]
     if cmd in ("evaluate", "rollout", "robustness", "crossplay", "replay") and (
         "--no-progress" not in argv
     ):

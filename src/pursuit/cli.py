@@ -507,6 +507,16 @@ def _cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from pursuit.experiments.compare import compare, summary
+
+    res = compare(args.a, args.b, out=args.out)
+    for line in summary(res["cells"], res["claims"]):
+        print(line)
+    print(f"written: {', '.join(str(p) for p in res['paths'])}")
+    return 0
+
+
 def _cmd_replay(args: argparse.Namespace) -> int:
     from pursuit.policies.replay import MAX_EPISODES, replay_players
 
@@ -894,6 +904,22 @@ def _experiment_parsers(sub: Any) -> None:
         "(rebuilds robustness.md/.png or crossplay.md/.png from the CSV)",
     )
     p.set_defaults(handler=_cmd_report)
+
+    p = _sub(
+        sub,
+        "compare",
+        "does one reproduction reproduce another? cell by cell, over their seeds",
+        "Read the tables (3, 4, 6, 7, exp3) and claims of two reproduction folders (pursuit "
+        "reproduce --out folders, or docs/results/quick and docs/results/paper) and test, cell "
+        "by cell, whether their per-seed values could come from one distribution: P(A > B) "
+        "with a 95 % stratified-bootstrap interval, 'same' when it contains 0.5, against the "
+        "number of cells expected to differ by chance; and each paper claim's verdict in both. "
+        "Writes compare.md and compare.csv.",
+    )
+    p.add_argument("a", help="reproduction folder A (e.g. yours)")
+    p.add_argument("b", help="reproduction folder B (e.g. docs/results/quick)")
+    p.add_argument("--out", help="folder for compare.md and compare.csv (default: A)")
+    p.set_defaults(handler=_cmd_compare)
 
     p = _sub(
         sub,
