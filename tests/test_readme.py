@@ -49,6 +49,10 @@ SMOKE: dict[tuple[str, str], str] = {
     ("reproduce", "--seeds"): "1",
     ("robustness", "--episodes"): "4",
     ("crossplay", "--episodes"): "4",
+    # one process: a worker pool takes seconds to start, and tests/experiments holds the
+    # rows of N workers to those of one
+    ("robustness", "--workers"): "1",
+    ("crossplay", "--workers"): "1",
     ("replay", "--episodes"): "1",
     ("train", "--seeds"): "0-1",
 }

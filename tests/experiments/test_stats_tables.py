@@ -169,6 +169,27 @@ def test_report_is_a_pure_function_of_the_folders(
         assert (tmp_path / n).read_bytes() == data, n
 
 
+def test_report_refuses_results_copied_without_their_runs(tmp_path: Path, capsys) -> None:
+    """`pursuit report docs/results/quick` rebuilt its tables from the runs that folder does
+    not hold and replaced every table, claim and figure with empty ones."""
+    import shutil
+
+    from pursuit.cli import main
+
+    results = tmp_path / "quick"
+    shutil.copytree(Path(__file__).resolve().parents[2] / "docs" / "results" / "quick", results)
+    before = {p: p.read_bytes() for p in results.rglob("*") if p.is_file()}
+    assert main(["report", str(results)]) == 2
+    err = capsys.readouterr().err
+    assert f"{results}: holds results (report.md, claims.csv, table3.csv" in err, err
+    assert "nothing was written" in err and "Traceback" not in err
+    assert {p: p.read_bytes() for p in results.rglob("*") if p.is_file()} == before
+    _make_reproduction(tmp_path / "whole")  # with its runs, the same files rebuild
+    (tmp_path / "whole" / "report.md").write_text("old\n")
+    assert main(["report", str(tmp_path / "whole")]) == 0
+    assert (tmp_path / "whole" / "report.md").read_text() != "old\n"
+
+
 def _readings_csvs(out: Path, cells_seeds: dict[str, list[float]]) -> None:
     """Evaluation CSVs as a reproduction writes them: per run, one row per episode."""
     for name, successes in cells_seeds.items():

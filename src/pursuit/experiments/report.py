@@ -89,6 +89,7 @@ def rebuild(out: str | Path) -> list[Path]:
             f"{out}: {what} (give the --out folder of pursuit reproduce, robustness or crossplay)"
         )
     if (out / "reproduce.json").is_file():
+        _refuse_results_without_runs(out)
         return [build_report(out)]
     paths: list[Path] = []
     if (out / "robustness.csv").is_file():
@@ -101,6 +102,25 @@ def rebuild(out: str | Path) -> list[Path]:
             "... --out DIR` first) — and no robustness.csv or crossplay.csv to rebuild"
         )
     return paths
+
+
+def _refuse_results_without_runs(out: Path) -> None:
+    """A reproduction's results copied without its runs (``docs/results/*``): the tables are
+    built from the runs, so a rebuild there would replace every table, claim and figure with
+    empty ones. A UsageError before anything is written."""
+    runs = out / "runs"
+    if runs.is_dir() and any(p.is_dir() for p in runs.iterdir()):
+        return
+    held = [p.name for p in (out / "report.md", out / "claims.csv") if p.is_file()]
+    held += sorted(p.name for p in out.glob("table*.csv"))
+    if held:
+        raise UsageError(
+            f"{out}: holds results ({', '.join(held)}) but no run folders ({runs} is missing "
+            "or empty): a copy of a reproduction without its runs, as docs/results/ holds. The "
+            "tables are built from the runs, so a rebuild would replace them with empty ones; "
+            "nothing was written. `pursuit compare` reads such a folder as it is; to rebuild, "
+            f"put the runs back under {runs}"
+        )
 
 
 def build_report(out: str | Path) -> Path:
