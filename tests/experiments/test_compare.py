@@ -113,8 +113,8 @@ def test_the_command_prints_the_counts_and_where_it_wrote(tmp_path: Path, capsys
     out = tmp_path / "cmp"
     assert main(["compare", str(a), str(b), "--out", str(out)]) == 0
     printed = capsys.readouterr().out
-    assert "3 cells in both: 2 the same, 1 differ (expected by chance alone: 0." in printed
-    assert "1 claims in both: 0 with the same verdict" in printed
+    assert "3 cells in both: 2 the same, 1 differs (expected by chance alone: 0." in printed
+    assert "1 claim in both: 0 with the same verdict" in printed
     assert f"written: {out / 'compare.md'}, {out / 'compare.csv'}" in printed
     md = (out / "compare.md").read_text()
     assert "| table6 | success_rate_pct | maddpg |" in md and "**B higher**" in md

@@ -274,12 +274,13 @@ def summary(cells: pd.DataFrame, claims: pd.DataFrame) -> list[str]:
     differ = int((cells["verdict"] != "same").sum())
     expected = float(np.nansum(cells["null_rate"].to_numpy(np.float64)))
     out = [
-        f"{n} cell{'' if n == 1 else 's'} in both: {n - differ} the same, {differ} differ "
-        f"(expected by chance alone: {expected:.1f})"
+        f"{n} cell{'' if n == 1 else 's'} in both: {n - differ} the same, {differ} "
+        f"differ{'s' if differ == 1 else ''} (expected by chance alone: {expected:.1f})"
     ]
     if len(claims):
         agree = int(claims["agree"].sum())
-        out.append(f"{len(claims)} claims in both: {agree} with the same verdict")
+        n = len(claims)
+        out.append(f"{n} claim{'' if n == 1 else 's'} in both: {agree} with the same verdict")
     return out
 
 
