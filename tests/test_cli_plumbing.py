@@ -195,3 +195,14 @@ def test_config_that_is_missing_or_a_folder_is_named(tmp_path: Path, capsys) -> 
     assert "does not exist" in capsys.readouterr().err
     assert main(["config", "show", "--config", str(tmp_path)]) == 2
     assert "is a folder, not a TOML file" in capsys.readouterr().err
+
+
+def test_the_guarded_names_are_those_training_writes() -> None:
+    """outputs.py imports nothing of pursuit but its errors, so it names a run's files
+    itself: they must stay those of pursuit.training.runs."""
+    from pursuit.outputs import RUN_FILES, RUN_SUBFOLDERS
+    from pursuit.training import runs
+
+    ours = {runs.CONFIG, runs.METRICS, runs.TIMING, runs.DONE, runs.LOCK, runs.BATCH}
+    assert ours | {"reproduce.json"} == RUN_FILES
+    assert {runs.CHECKPOINTS, runs.TB} == set(RUN_SUBFOLDERS)

@@ -37,6 +37,7 @@ from pursuit.errors import UsageError
 from pursuit.experiments import stats
 from pursuit.experiments.claims import TIME_ROWS
 from pursuit.experiments.stored import Table, read_json
+from pursuit.experiments.tables import seed_values
 
 __all__ = ["TABLES", "compare", "compare_cells", "compare_claims", "read_table", "to_markdown"]
 
@@ -44,25 +45,27 @@ __all__ = ["TABLES", "compare", "compare_cells", "compare_claims", "read_table",
 TABLES = ("table3", "table4", "table6", "table7", "exp3")
 
 
-def _json_list(what: str, number: bool) -> Any:
-    def check(v: Any, row: Mapping[str, Any]) -> str | None:
-        try:
-            xs = json.loads(v)
-        except ValueError:
-            return f"a JSON list of {what}"
-        ok = isinstance(xs, list) and all(
-            (x is None or (isinstance(x, (int, float)) and not isinstance(x, bool)))
-            if number
-            else (isinstance(x, int) and not isinstance(x, bool) and x >= 0)
-            for x in xs
-        )
-        if not ok:
-            return f"a JSON list of {what}"
-        if number and "seeds" in row and len(xs) != len(json.loads(row["seeds"])):
-            return f"a list of one value per seed ({len(json.loads(row['seeds']))} seeds)"
-        return None
+def _seeds(v: Any, row: Mapping[str, Any]) -> str | None:
+    """A JSON list of seeds (integers >= 0), as the tables' ``seeds`` column holds."""
+    xs = _json(v)
+    ok = isinstance(xs, list) and all(type(x) is int and x >= 0 for x in xs)
+    return None if ok else "a JSON list of seeds (integers >= 0)"
 
-    return check
+
+def _per_seed(v: Any, row: Mapping[str, Any]) -> str | None:
+    """A JSON list of one number (or null: no data) per seed of the row's ``seeds``."""
+    xs = _json(v)
+    if not (isinstance(xs, list) and all(x is None or type(x) in (int, float) for x in xs)):
+        return "a JSON list of numbers or null"
+    n = len(json.loads(row["seeds"]))
+    return None if len(xs) == n else f"a list of one value per seed ({n} seeds)"
+
+
+def _json(text: str) -> Any:
+    try:
+        return json.loads(text)
+    except ValueError:
+        return None
 
 
 TABLE = Table(
@@ -70,8 +73,8 @@ TABLE = Table(
     "pursuit reproduce",
     {"n_seeds": "int"},
     {
-        "seeds": _json_list("seeds (integers >= 0)", number=False),
-        "per_seed": _json_list("numbers or null", number=True),
+        "seeds": _seeds,
+        "per_seed": _per_seed,
     },
 )
 CLAIMS = Table(
@@ -107,11 +110,10 @@ def _folder(path: str | Path, flag: str) -> Path:
 
 
 def _values(df: pd.DataFrame) -> dict[tuple[str, str], np.ndarray]:
-    out = {}
-    for r in df.itertuples(index=False):
-        vals = [math.nan if v is None else float(v) for v in json.loads(r.per_seed)]
-        out[(str(r.row), str(r.algo))] = np.asarray(vals, np.float64)
-    return out
+    return {
+        (str(row), str(algo)): np.asarray(seed_values(df, row, algo), np.float64)
+        for row, algo in zip(df["row"], df["algo"])
+    }
 
 
 def _tables(folder: Path) -> dict[str, pd.DataFrame]:
@@ -289,8 +291,8 @@ def compare(
 ) -> dict[str, Any]:
     """Compare reproduction folders ``a`` and ``b``; write ``compare.md`` and ``compare.csv``
     (the cells) into ``out`` (default: ``a``). Returns the cells, the claims and the paths."""
-    a, b = _folder(a, "A:"), _folder(b, "B:")
-    cells = compare_cells(a, b, reps)
+    cells = compare_cells(a, b, reps)  # checks both folders first
+    a, b = Path(a), Path(b)
     if cells.empty:
         raise UsageError(
             f"{a} and {b} hold no table in common (tables: {', '.join(TABLES)}): nothing to compare"
