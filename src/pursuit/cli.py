@@ -215,6 +215,16 @@ def _check_players(ov: dict[str, Any]) -> None:
             raise UsageError(unknown_name(f"--{team}", name, (*ALGOS, *SCRIPTED)))
 
 
+def _refuse_if_busy(folder: Path, what: str) -> None:
+    """A resume of a folder another process is writing is refused (FolderBusy, exit 2)
+    before anything is read from it: while that writer sets the folder up, a config it has
+    not written yet would read as missing. A folder never locked is no one's."""
+    from pursuit.training.runs import LOCK, FolderLock
+
+    if (folder / LOCK).is_file():
+        FolderLock(folder, what).acquire().release()
+
+
 def _train_config(args: argparse.Namespace) -> Any:
     """The run config: a new run's from --preset < --config < --set < flags; a resumed
     run's from its own config.toml, with --config, --set and the flags as changes."""
@@ -231,6 +241,7 @@ def _train_config(args: argparse.Namespace) -> Any:
             f"--preset with --resume: a resumed run keeps its own {RunPaths(run_dir).config}; "
             "drop --preset (change single fields with --set or the flags)"
         )
+    _refuse_if_busy(run_dir, "run folder")
     check_resumable(run_dir, True)
     if args.config is not None:
         ov = _deep_merge(read_toml(args.config), ov)
@@ -329,6 +340,7 @@ def _cmd_train_batch(args: argparse.Namespace) -> int:
                 f"--run-dir {batch_dir}: holds no batch to resume (no batch.json); drop "
                 "--resume to start one there"
             )
+        _refuse_if_busy(batch_dir, "batch folder")
         seeds = held
         if args.seeds is not None and parse_seeds(args.seeds) != held:
             raise UsageError(f"--seeds: the batch in {batch_dir} holds seeds {held}; drop --seeds")

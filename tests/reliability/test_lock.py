@@ -61,6 +61,26 @@ def test_a_second_writer_is_refused_and_a_killed_lock_never_blocks(
     assert episodes == list(range(len(episodes))) and len(episodes) >= target  # one writer
 
 
+@pytest.mark.parametrize("batch", [True, False], ids=["batch", "run"])
+def test_a_resume_while_the_writer_sets_the_folder_up_is_refused_as_busy(
+    tmp_path: Path, batch: bool, capsys
+) -> None:
+    """Between taking its lock and writing its members' (or its own) config.toml, a writer
+    holds a folder with no config yet: a resume then said "config file ... does not exist"
+    (or "holds no pursuit run"), not that another process is writing it (seen in CI)."""
+    import json
+
+    folder = tmp_path / "b"
+    with FolderLock(folder, "batch folder" if batch else "run folder"):
+        if batch:
+            (folder / "batch.json").write_text(json.dumps({"seeds": [0, 1]}))
+        rc = main(["train", "--run-dir", str(folder), "--resume", "--no-progress"])
+    assert rc == EXIT_USAGE
+    err = capsys.readouterr().err
+    assert f"{folder}: this {'batch' if batch else 'run'} folder is being written" in err, err
+    assert f"(PID {os.getpid()})" in err
+
+
 def test_the_lock_is_released_when_training_ends_or_fails(tmp_path: Path) -> None:
     run_dir = tmp_path / "run"
     train(run_config(episodes=20), run_dir, progress=False)
