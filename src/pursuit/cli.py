@@ -921,12 +921,14 @@ def _experiment_parsers(sub: Any) -> None:
         sub,
         "compare",
         "does one reproduction reproduce another? cell by cell, over their seeds",
-        "Read the tables (3, 4, 6, 7, exp3) and claims of two reproduction folders (pursuit "
-        "reproduce --out folders, or docs/results/quick and docs/results/paper) and test, cell "
-        "by cell, whether their per-seed values could come from one distribution: P(A > B) "
-        "with a 95 % stratified-bootstrap interval, 'same' when it contains 0.5, against the "
-        "number of cells expected to differ by chance; and each paper claim's verdict in both. "
-        "Writes compare.md and compare.csv.",
+        "Read the tables (3, 4, 6, 7, exp3), claims, robustness suites (eval/robust) and "
+        "cross-play (eval/crossplay) of two reproduction folders (pursuit reproduce --out "
+        "folders, or docs/results/quick and docs/results/paper) and test, cell by cell, "
+        "whether their per-seed values could come from one distribution: P(A > B) with a "
+        "95 % stratified-bootstrap interval, 'same' when it contains 0.5, against the number "
+        "of cells expected to differ by chance; and each paper claim's verdict in both (the "
+        "Claims table's, and the report's robustness and cross-play comparisons). Writes "
+        "compare.md and compare.csv.",
     )
     p.add_argument("a", help="reproduction folder A (e.g. yours)")
     p.add_argument("b", help="reproduction folder B (e.g. docs/results/quick)")

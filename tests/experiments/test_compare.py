@@ -100,9 +100,150 @@ def test_a_seed_that_never_captured_counts_as_the_slowest(tmp_path: Path) -> Non
 def test_the_committed_quick_results_reproduce_themselves() -> None:
     folder = RESULTS / "quick"
     cells = compare_cells(folder, folder, reps=REPS)
-    assert len(cells) == 51 and (cells["verdict"] == "same").all()
+    # 51 table cells; 6 pursuer and 3 evader algorithms at 36 perturbation levels each (47
+    # rows a side less 11 that evaluate the clean policy again); 3 + 3 cross-play seeds' means
+    assert cells.groupby("table").size().to_dict() == {
+        "table3": 18, "table4": 18, "table6": 6, "table7": 6, "exp3": 3,
+        "robust/pursuers": 216, "robust/evaders": 108, "crossplay": 6,
+    }  # fmt: skip
+    assert (cells["verdict"] == "same").all()
     claims = compare_claims(folder, folder)
-    assert len(claims) == 51 and claims["agree"].all()
+    assert claims["agree"].all()
+    # the Claims table's 51, the report's 60 robustness comparisons a side, 6 in cross-play
+    assert claims.groupby("table").size().to_dict() == {
+        "table3": 18, "table4": 18, "table6": 6, "table7": 6, "exp3": 3,
+        "robust/pursuers": 60, "robust/evaders": 60, "crossplay": 6,
+    }  # fmt: skip
+
+
+def _robust_rows(side: str, rates: dict[str, list[float]], lower: dict | None = None) -> list:
+    """Hand-made robustness rows of one side: per algorithm one seed per success rate,
+    clean, obs_noise at 0 (the clean policy again) and 0.5, and MAD at ε = 0.2; ``lower``
+    {(algorithm, family): by how much that level's rates are lower}."""
+    from pursuit.experiments.robustness import COLUMNS
+
+    rows = []
+    levels = (("clean", "", 0.0, 0.0), ("obs_noise", "", 0.0, 0.0))
+    levels += (("obs_noise", "", 0.5, 0.1), ("attack_pgd", "mad", 0.2, 0.2))
+    for algo, vals in rates.items():
+        for seed, rate in enumerate(vals):
+            for fam, var, level, drop in levels:
+                r = rate - drop - (lower or {}).get((algo, fam), 0.0) * (level > 0)
+                rows.append(
+                    dict.fromkeys(COLUMNS, 0.0)
+                    | {"family": fam, "variant": var, "level": level, "algorithm": algo}
+                    | {"seed": seed, "run": f"runs/{algo}-{seed}", "side": side}
+                    | {"opponent": "own", "success_rate": round(r, 3), "episodes": 100}
+                    | {"first_capture_step": 20.0 + level, "worst_of": ""}
+                )
+    return rows
+
+
+def _with_robust(folder: Path, side: str, rows: list) -> Path:
+    from pursuit.experiments.robustness import COLUMNS
+
+    (folder / "eval" / "robust").mkdir(parents=True, exist_ok=True)
+    df = pd.DataFrame(rows)[list(COLUMNS)]
+    df.to_csv(folder / "eval" / "robust" / f"{side}.csv", index=False)
+    return folder
+
+
+RATES = {
+    "maddpg": [0.80, 0.82, 0.84, 0.86, 0.88, 0.90],
+    "a2maddpg": [0.79, 0.83, 0.85, 0.81, 0.87, 0.91],
+}
+
+
+@pytest.mark.parametrize("side", ["pursuers", "evaders"])
+def test_a_weaker_robustness_level_is_found_and_the_clean_policy_counts_once(
+    side: str, tmp_path: Path
+) -> None:
+    """A's A2-MADDPG seeds lose 0.3 more captures under obs_noise 0.5: that cell, and only it,
+    differs (success rates compared as they are), and the report's claim at that level moves
+    from inconclusive to a verdict from the side's own view (fewer captures: the pursuers
+    worse, the evaders better)."""
+    lower = {("a2maddpg", "obs_noise"): 0.3}
+    a = _with_robust(_folder(tmp_path / "a", BASE), side, _robust_rows(side, RATES, lower))
+    b = _with_robust(_folder(tmp_path / "b", BASE), side, _robust_rows(side, RATES))
+    cells = compare_cells(a, b, reps=REPS)
+    robust = cells[cells["table"] == f"robust/{side}"].set_index(["row", "algo"])
+    # obs_noise 0 evaluates the clean policy again: left out, the clean cell counts once
+    assert sorted(set(robust.index.get_level_values("row"))) == [
+        "attack_pgd: mad 0.2", "clean", "obs_noise 0.5",
+    ]  # fmt: skip
+    differ = robust[robust["verdict"] != "same"]
+    assert list(differ.index) == [("obs_noise 0.5", "a2maddpg")]
+    assert differ["verdict"].iloc[0] == "B higher" and differ["p_a_higher"].iloc[0] == 0.0
+    assert differ["mean_a"].iloc[0] == pytest.approx(np.mean(RATES["a2maddpg"]) - 0.4)
+    claims = compare_claims(a, b)
+    assert set(claims["table"]) == {f"robust/{side}"}  # no claims.csv in either
+    claims = claims.set_index(["row", "better", "worse"])
+    moved = claims.loc[("obs_noise 0.5", "a2maddpg", "maddpg")]
+    assert moved["verdict_b"] == "inconclusive" and not moved["agree"]
+    assert moved["verdict_a"] == ("contradicted" if side == "pursuers" else "supported")
+    assert claims.drop(index=("obs_noise 0.5", "a2maddpg", "maddpg"))["agree"].all()
+
+
+def _crossplay_rows(evaders_lower: float = 0.0) -> list:
+    """Two pursuer algorithms of 3 seeds and a scripted one against two evader seeds and a
+    scripted evader; every success rate of a pair with a learned evader lowered by
+    ``evaders_lower``."""
+    from pursuit.experiments.crossplay import COLUMNS
+
+    pursuers = [(f"runs/p-{a}_s{k}", a, k) for a in ("maddpg", "a2maddpg") for k in range(3)]
+    evaders = [(f"runs/e-maddpg_s{k}", "maddpg", k) for k in range(2)]
+    rows = []
+    for p, pa, ps in [*pursuers, ("greedy", "greedy", None)]:
+        for e, ea, es in [*evaders, ("flee", "flee", None)]:
+            rate = 0.5 + 0.05 * (ps or 0) + 0.1 * (es or 0) - evaders_lower * (es is not None)
+            rows.append(
+                dict.fromkeys(COLUMNS, 0.0)
+                | {"pursuers": p, "evaders": e, "success_rate": round(rate, 3)}
+                | {"lo": 0.0, "hi": 1.0, "episodes": 100, "first_capture_step": 20.0}
+                | {"pursuers_algorithm": pa, "pursuers_seed": ps}
+                | {"evaders_algorithm": ea, "evaders_seed": es}
+            )
+    return rows
+
+
+def _with_crossplay(folder: Path, rows: list) -> Path:
+    from pursuit.experiments.crossplay import COLUMNS
+
+    (folder / "eval" / "crossplay").mkdir(parents=True, exist_ok=True)
+    df = pd.DataFrame(rows)[list(COLUMNS)]
+    df["pursuers_seed"] = df["pursuers_seed"].astype("Int64")
+    df["evaders_seed"] = df["evaders_seed"].astype("Int64")
+    df.to_csv(folder / "eval" / "crossplay" / "crossplay.csv", index=False)
+    return folder
+
+
+def test_crossplay_cells_are_each_trained_seeds_mean_over_all_opponents(tmp_path: Path) -> None:
+    """Per algorithm with trained seeds (not the scripted greedy and flee), each seed's mean
+    over every opponent: the pursuers' success rate, the evaders' escape rate."""
+    a = _with_crossplay(_folder(tmp_path / "a", BASE), _crossplay_rows(0.3))
+    b = _with_crossplay(_folder(tmp_path / "b", BASE), _crossplay_rows())
+    cells = compare_cells(a, b, reps=REPS)
+    xp = cells[cells["table"] == "crossplay"].set_index(["row", "algo"])
+    assert sorted(xp.index) == [
+        ("evaders' escape, all opponents", "maddpg"),
+        ("pursuers' success, all opponents", "a2maddpg"),
+        ("pursuers' success, all opponents", "maddpg"),
+    ]
+    # B's seed 0 evaders: escape 1 - mean(0.5 + 0.05 k for 6 learned seeds k, and greedy)
+    escape_b = 1 - np.mean([0.5 + 0.05 * k for k in (0, 1, 2, 0, 1, 2, 0)])
+    assert xp.loc[("evaders' escape, all opponents", "maddpg"), "mean_b"] == pytest.approx(
+        np.mean([escape_b, escape_b - 0.1])
+    )
+    # A's evaders escape 0.3 more from the 7 pursuers: their cell is higher; the pursuers'
+    # success falls by 0.3 on 2 of their 3 opponents, also found
+    assert xp.loc[("evaders' escape, all opponents", "maddpg"), "verdict"] == "A higher"
+    assert (xp.loc["pursuers' success, all opponents", "verdict"] == "B higher").all()
+    assert xp.loc[("pursuers' success, all opponents", "maddpg"), "mean_a"] == pytest.approx(
+        xp.loc[("pursuers' success, all opponents", "maddpg"), "mean_b"] - 0.2
+    )
+    claims = compare_claims(a, b)
+    assert list(claims["row"]) == ["pursuers' success, all opponents"]  # one evader algorithm
+    assert claims["agree"].all()  # both algorithms' pursuers lost alike
 
 
 def test_the_command_prints_the_counts_and_where_it_wrote(tmp_path: Path, capsys) -> None:
@@ -137,6 +278,8 @@ def test_compare_writes_into_a_by_default(tmp_path: Path) -> None:
         ("short-per-seed", "table6.csv: line 2: column 'per_seed'"),
         ("text-per-seed", "is not a JSON list of numbers or null"),
         ("nothing-in-common", "hold no table in common"),
+        ("robust-rate", "pursuers.csv: line 2: column 'success_rate'"),
+        ("crossplay-seed", "crossplay.csv: line 2: column 'pursuers_seed'"),
     ],
 )
 def test_bad_folders_exit_2_naming_what_is_wrong(
@@ -156,6 +299,13 @@ def test_bad_folders_exit_2_naming_what_is_wrong(
         csv.write_text(csv.read_text().replace("[60.0, ", "[sixty, ", 1))
     elif damage == "nothing-in-common":
         csv.rename(a / "table7.csv")
+    elif damage == "robust-rate":
+        robust = _with_robust(a, "pursuers", _robust_rows("pursuers", RATES)) / "eval/robust"
+        text = (robust / "pursuers.csv").read_text()
+        (robust / "pursuers.csv").write_text(text.replace(",0.8,", ",1.8,", 1))
+    elif damage == "crossplay-seed":
+        xp = _with_crossplay(a, _crossplay_rows()) / "eval/crossplay/crossplay.csv"
+        xp.write_text(xp.read_text().replace(",maddpg,0,", ",maddpg,-1,", 1))
     with pytest.raises(UsageError, match=None) as info:
         compare(a, b, out=tmp_path / "cmp", reps=REPS)
     assert says.format(a=a) in str(info.value), str(info.value)

@@ -209,6 +209,38 @@ def test_the_table_compares_the_algorithms_seed_by_seed(side: str, verdict: str)
     assert "## Comparisons" not in one  # one algorithm: nothing to compare
 
 
+def test_all_measures_compared_in_one_call_equal_one_call_per_measure() -> None:
+    """robust_comparisons batches every measure's pairs into one bootstrap call: each
+    comparison equals the one its measure alone gives, under its own measure."""
+    from pursuit.experiments.report_robust import (
+        _compare,
+        _robust_measures,
+        comparison_pairs,
+        robust_comparisons,
+        robust_values,
+    )
+
+    rates = {
+        "maddpg": [0.80, 0.82, 0.84, 0.86, 0.88, 0.90],
+        "imddpg": [0.40, 0.42, 0.44, 0.46, 0.48, 0.50, 0.52],
+        "a2maddpg": [0.79, 0.83, 0.85, 0.81, 0.87],
+    }
+    for side in ("pursuers", "evaders"):
+        df = _seeds_frame(side, rates)
+        pairs = comparison_pairs(list(rates))
+        alone = [
+            (
+                what,
+                _compare(
+                    [(what, x, y) for x, y in pairs], robust_values(df, *key), side == "pursuers"
+                ),
+            )
+            for what, key in _robust_measures(df)
+        ]
+        assert robust_comparisons(df, pairs) == alone
+        assert [len(got) for _, got in alone] == [3, 3, 3]
+
+
 def test_report_rebuilds_a_robustness_folder_from_its_csv(tmp_path: Path, capsys) -> None:
     """`pursuit report DIR` on a `pursuit robustness --out DIR` folder rewrites its table and
     figure from the CSV alone (an upgrade's new sections appear; nothing is evaluated)."""

@@ -2,9 +2,10 @@
 
 ``pursuit compare A B`` reads the tables both reproduction folders hold (``table3.csv``,
 ``table4.csv``, ``table6.csv``, ``table7.csv``, ``exp3.csv``, as :mod:`pursuit.experiments.report`
-writes them, with each cell's per-seed values) and their ``claims.csv``, and asks of every
-cell (table, row, algorithm) both hold whether its seeds in A and in B could come from the
-same distribution:
+writes them, with each cell's per-seed values), their ``claims.csv``, and the per-seed rows
+of their robustness suites (``eval/robust/pursuers.csv``, ``eval/robust/evaders.csv``) and
+cross-play (``eval/crossplay/crossplay.csv``), and asks of every cell (table, row,
+algorithm) both hold whether its seeds in A and in B could come from the same distribution:
 
 - P(A > B), the probability that a seed of A reads higher than a seed of B (rliable's
   probability of improvement, ties half), with the claims' own 95 % stratified-bootstrap
@@ -15,7 +16,17 @@ same distribution:
   calibration of that interval at each cell's seed counts (:func:`stats.null_calibration`),
   summed. The cells share seeds, so the differences are not independent events; the sum is
   an expectation, not a bound.
-- Each paper claim both folders tested: its verdict in A and in B.
+- Each paper claim both folders tested: its verdict in A and in B — the Claims table's,
+  and the robustness and cross-play comparisons the report makes (the paper's orderings
+  under each family's strongest level and the worst attack at each ε; on the mean over
+  all cross-play opponents), recomputed from each folder's stored rows as the report
+  computes them.
+
+A robustness cell is one perturbation level of one algorithm, its per-seed success rates;
+the rows that evaluate the clean policy again (every family's level 0, a shift to the
+scenario's own value) are left out, so that the clean cell counts once. A cross-play cell is
+one algorithm's seeds, each seed's mean over all its opponents (the pursuers' success rate,
+the evaders' escape rate).
 
 Nothing is recomputed from run folders: two committed ``docs/results`` folders compare as
 well as two fresh reproductions (after an upgrade, on another machine, with another BLAS).
@@ -39,10 +50,26 @@ from pursuit.experiments.claims import TIME_ROWS
 from pursuit.experiments.stored import Table, read_json
 from pursuit.experiments.tables import seed_values
 
-__all__ = ["TABLES", "compare", "compare_cells", "compare_claims", "read_table", "to_markdown"]
+__all__ = [
+    "GROUPS",
+    "TABLES",
+    "claims",
+    "compare",
+    "compare_cells",
+    "compare_claims",
+    "crossplay_values",
+    "read_table",
+    "robust_values",
+    "to_markdown",
+]
 
 #: The tables compared, in the report's order.
 TABLES = ("table3", "table4", "table6", "table7", "exp3")
+#: The evaluations compared besides: each side's robustness suite, then cross-play.
+ROBUST = ("robust/pursuers", "robust/evaders")
+CROSSPLAY = "crossplay"
+#: Every group of cells, in the order compare.md shows them (a "table" column value).
+GROUPS = (*TABLES, *ROBUST, CROSSPLAY)
 
 
 def _seeds(v: Any, row: Mapping[str, Any]) -> str | None:
@@ -120,18 +147,89 @@ def _tables(folder: Path) -> dict[str, pd.DataFrame]:
     return {t: read_table(folder / f"{t}.csv") for t in TABLES if (folder / f"{t}.csv").is_file()}
 
 
+def _evaluations(folder: Path) -> dict[str, pd.DataFrame]:
+    """The stored robustness and cross-play rows of ``folder``, validated, by group."""
+    from pursuit.experiments.crossplay import read_crossplay
+    from pursuit.experiments.robustness_view import read_robustness
+
+    out = {}
+    for group in ROBUST:
+        path = folder / "eval" / f"{group}.csv"
+        if path.is_file():
+            out[group] = read_robustness(path)
+    path = folder / "eval" / "crossplay" / "crossplay.csv"
+    if path.is_file():
+        out[CROSSPLAY] = read_crossplay(path)
+    return out
+
+
+def _level_name(family: str, variant: str, level: float) -> str:
+    if family == "clean":
+        return "clean"
+    return f"{family}: {variant} {level:g}" if variant else f"{family} {level:g}"
+
+
+def robust_values(df: pd.DataFrame) -> dict[tuple[str, str], np.ndarray]:
+    """Per (perturbation level, algorithm) of one robustness suite, the per-seed success
+    rates in seed order; a level whose every row equals the clean row of its run (every
+    family's level 0, a shift to the scenario's own value) is left out."""
+    from pursuit.experiments.players import METRICS
+
+    key = ["algorithm", "seed", "run"]
+    clean = df[df["family"] == "clean"].set_index(key)[list(METRICS)]
+    out = {}
+    for (fam, var, lvl, algo), g in df.groupby(
+        ["family", "variant", "level", "algorithm"], sort=False
+    ):
+        g = g.sort_values("seed")
+        if fam != "clean":
+            ref = clean.reindex(pd.MultiIndex.from_frame(g[key]))
+            same = np.isclose(
+                g[list(METRICS)].to_numpy(float),
+                ref.to_numpy(float),
+                rtol=0,
+                atol=0,
+                equal_nan=True,
+            )
+            if same.all():
+                continue
+        out[(_level_name(str(fam), str(var), float(lvl)), str(algo))] = g["success_rate"].to_numpy(
+            np.float64
+        )
+    return out
+
+
+def crossplay_values(df: pd.DataFrame) -> dict[tuple[str, str], np.ndarray]:
+    """Per (measure, algorithm) of cross-play, each trained seed's mean over all opponents."""
+    from pursuit.experiments.report_robust import CROSSPLAY_MEASURES, crossplay_seed_means
+
+    return {
+        (what, algo): np.asarray(v, np.float64)
+        for side, what in CROSSPLAY_MEASURES
+        for algo, v in crossplay_seed_means(df, side).items()
+    }
+
+
+def _cells(folder: Path) -> dict[str, dict[tuple[str, str], np.ndarray]]:
+    """Every cell of ``folder`` by group: {(row, algorithm): per-seed values}."""
+    out = {t: _values(df) for t, df in _tables(folder).items()}
+    for group, df in _evaluations(folder).items():
+        out[group] = crossplay_values(df) if group == CROSSPLAY else robust_values(df)
+    return out
+
+
 def compare_cells(a: str | Path, b: str | Path, reps: int | None = None) -> pd.DataFrame:
     """One line per cell (table, row, algo) both folders hold: each side's mean and seed
     count, P(A > B), its interval, the verdict (*same*, *A higher*, *B higher*) and
     ``null_rate``, the chance that the verdict is not *same* at these seed counts if A and
     B were drawn alike."""
     a, b = _folder(a, "A:"), _folder(b, "B:")
-    ta, tb = _tables(a), _tables(b)
+    ca, cb = _cells(a), _cells(b)
     keys, pairs = [], []
-    for t in TABLES:
-        if t not in ta or t not in tb:
+    for t in GROUPS:
+        if t not in ca or t not in cb:
             continue
-        va, vb = _values(ta[t]), _values(tb[t])
+        va, vb = ca[t], cb[t]
         for key in va:
             if key not in vb:
                 continue
@@ -192,15 +290,45 @@ def _verdict(lo: float, hi: float) -> str:
     return {"supported": "A higher", "contradicted": "B higher"}.get(v, "same")
 
 
+def claims(folder: Path) -> pd.DataFrame:
+    """Every paper claim ``folder`` tested: its ``claims.csv``, then the robustness and
+    cross-play comparisons of its report, recomputed from the stored rows."""
+    from pursuit.experiments.report_robust import (
+        PAPER_PAIRS,
+        crossplay_claims,
+        robust_comparisons,
+    )
+
+    parts = [CLAIMS.read(folder / "claims.csv")] if (folder / "claims.csv").is_file() else []
+    recs = []
+    for group, df in _evaluations(folder).items():
+        if group == CROSSPLAY:
+            got = crossplay_claims(df)
+        else:
+            got = [c for _, comps in robust_comparisons(df, PAPER_PAIRS) for c in comps]
+        recs += [
+            {
+                "table": group,
+                "row": what,
+                "better": x,
+                "worse": y,
+                "p_improvement": imp.p,
+                "lo": imp.lo,
+                "hi": imp.hi,
+                "verdict": imp.verdict,
+            }
+            for what, x, y, imp in got
+        ]
+    parts.append(pd.DataFrame.from_records(recs, columns=list(CLAIMS.columns)))
+    return pd.concat([p for p in parts if len(p)] or parts[-1:], ignore_index=True)
+
+
 def compare_claims(a: str | Path, b: str | Path) -> pd.DataFrame:
-    """One line per paper claim both folders' ``claims.csv`` hold: P(X > Y) and the verdict
-    in each, and whether the verdicts agree."""
+    """One line per paper claim both folders tested (:func:`claims`): P(X > Y) and the
+    verdict in each, and whether the verdicts agree."""
     a, b = _folder(a, "A:"), _folder(b, "B:")
-    ca, cb = (f / "claims.csv" for f in (a, b))
-    if not (ca.is_file() and cb.is_file()):
-        return pd.DataFrame(columns=CLAIM_COLUMNS)
     key = ["table", "row", "better", "worse"]
-    both = CLAIMS.read(ca).merge(CLAIMS.read(cb), on=key, suffixes=("_a", "_b"))
+    both = claims(a).merge(claims(b), on=key, suffixes=("_a", "_b"))
     both["agree"] = both["verdict_a"] == both["verdict_b"]
     return both[list(CLAIM_COLUMNS)]
 
@@ -227,27 +355,51 @@ def _label(folder: Path) -> str:
     return f"{folder} ({scale} scale, {n} seeds, pursuit {meta.get('version', '?')})"
 
 
+#: Headings of the groups of cells in compare.md and the summary.
+GROUP_NAMES = {
+    **{t: "Tables 3, 4, 6, 7 and Experiment 3" for t in TABLES},
+    "robust/pursuers": "Robustness, pursuers (success rate)",
+    "robust/evaders": "Robustness, evaders (success rate against them)",
+    CROSSPLAY: "Cross-play (each seed's mean over all opponents)",
+}
+
+
+def _sections(frame: pd.DataFrame) -> list[tuple[str, pd.DataFrame]]:
+    """(heading, rows) per group of :data:`GROUP_NAMES` that ``frame`` holds, in order."""
+    names = frame["table"].map(GROUP_NAMES) if len(frame) else pd.Series(dtype=str)
+    order = list(dict.fromkeys(GROUP_NAMES[g] for g in GROUPS))
+    return [(n, frame[names == n]) for n in order if (names == n).any()]
+
+
 def to_markdown(a: Path, b: Path, cells: pd.DataFrame, claims: pd.DataFrame) -> str:
-    """``compare.md``: the counts, then every cell that differs, then the claims."""
+    """``compare.md``: the counts, then every cell (those that differ in bold) and every
+    claim, group by group."""
     lines = ["# Two reproductions compared", "", f"- **A**: {_label(a)}", f"- **B**: {_label(b)}"]
     lines += ["", *summary(cells, claims), ""]
     lines += [
         "A cell is *same* when the 95 % stratified-bootstrap interval of P(A > B) — the "
         "probability that a seed of A reads higher than a seed of B — contains 0.5. *Expected "
         "by chance* sums, over the cells, the chance of a verdict other than *same* at their "
-        "seed counts if A and B were drawn alike; the cells share seeds, so differences come "
-        "in clusters.",
-        "",
-        "| table | row | algorithm | A mean | B mean | seeds A / B | P(A > B) [95 % CI] "
-        "| verdict |",
-        "|---|---|---|---|---|---|---|---|",
+        "seed counts if A and B were drawn alike; the cells share seeds (and a robustness "
+        "suite's levels share policies), so differences come in clusters.",
     ]
-    for r in cells.itertuples(index=False):
-        shown = f"**{r.verdict}**" if r.verdict != "same" else "same"
-        lines.append(
-            f"| {r.table} | {r.row} | {r.algo} | {_num(r.mean_a)} | {_num(r.mean_b)} | "
-            f"{r.n_a} / {r.n_b} | {r.p_a_higher:.2f} [{r.lo:.2f}, {r.hi:.2f}] | {shown} |"
-        )
+    for name, group in _sections(cells):
+        lines += [
+            "",
+            f"## {name}",
+            "",
+            _count(group),
+            "",
+            "| table | row | algorithm | A mean | B mean | seeds A / B | P(A > B) [95 % CI] "
+            "| verdict |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
+        for r in group.itertuples(index=False):
+            shown = f"**{r.verdict}**" if r.verdict != "same" else "same"
+            lines.append(
+                f"| {r.table} | {r.row} | {r.algo} | {_num(r.mean_a)} | {_num(r.mean_b)} | "
+                f"{r.n_a} / {r.n_b} | {r.p_a_higher:.2f} [{r.lo:.2f}, {r.hi:.2f}] | {shown} |"
+            )
     if len(claims):
         lines += [
             "",
@@ -269,20 +421,36 @@ def _num(x: float) -> str:
     return "—" if not math.isfinite(x) else f"{x:.4g}"
 
 
-def summary(cells: pd.DataFrame, claims: pd.DataFrame) -> list[str]:
-    """The lines the command prints: cells that differ against those expected by chance,
-    and claims whose verdicts agree."""
+def _count(cells: pd.DataFrame) -> str:
     n = len(cells)
     differ = int((cells["verdict"] != "same").sum())
     expected = float(np.nansum(cells["null_rate"].to_numpy(np.float64)))
-    out = [
+    return (
         f"{n} cell{'' if n == 1 else 's'} in both: {n - differ} the same, {differ} "
         f"differ{'s' if differ == 1 else ''} (expected by chance alone: {expected:.1f})"
-    ]
+    )
+
+
+def _agree(claims: pd.DataFrame) -> str:
+    n, agree = len(claims), int(claims["agree"].sum())
+    return f"{n} claim{'' if n == 1 else 's'} in both: {agree} with the same verdict"
+
+
+def summary(cells: pd.DataFrame, claims: pd.DataFrame) -> list[str]:
+    """The lines the command prints: cells that differ against those expected by chance,
+    and claims whose verdicts agree — in all, then group by group where there are several."""
+    out = [_count(cells)]
     if len(claims):
-        agree = int(claims["agree"].sum())
-        n = len(claims)
-        out.append(f"{n} claim{'' if n == 1 else 's'} in both: {agree} with the same verdict")
+        out.append(_agree(claims))
+    parts = _sections(cells)
+    if len(parts) > 1:
+        held = dict(_sections(claims)) if len(claims) else {}
+        for name, group in parts:
+            line = f"  {name}: {_count(group)}"
+            if name in held:
+                c = held[name]
+                line += f"; claims: {int(c['agree'].sum())} of {len(c)} with the same verdict"
+            out.append(line)
     return out
 
 
@@ -295,7 +463,9 @@ def compare(
     a, b = Path(a), Path(b)
     if cells.empty:
         raise UsageError(
-            f"{a} and {b} hold no table in common (tables: {', '.join(TABLES)}): nothing to compare"
+            f"{a} and {b} hold no table in common (tables: {', '.join(TABLES)}; "
+            "eval/robust/pursuers.csv, eval/robust/evaders.csv, eval/crossplay/crossplay.csv): "
+            "nothing to compare"
         )
     claims = compare_claims(a, b)
     folder = Path(out) if out is not None else a

@@ -58,12 +58,21 @@ def _compare(
     pairs: Sequence[tuple[str, str, str]], values: dict[str, list[float]], higher: bool = True
 ) -> list[tuple[str, str, str, stats.Improvement]]:
     """(what, X, Y, P(X > Y)) for each (what, X, Y) whose two sides have seeds."""
+    return _compare_all([(w, x, y, values) for w, x, y in pairs], higher)
+
+
+def _compare_all(
+    todo: Sequence[tuple[str, str, str, dict[str, list[float]]]], higher: bool = True
+) -> list[tuple[str, str, str, stats.Improvement]]:
+    """:func:`_compare` of many measures, each (what, X, Y) with its own per-algorithm
+    values, in one :func:`stats.improvements` call (an interval depends on its own seeds
+    alone, so the result is the same as one call per measure, in a fraction of the time)."""
     sign = 1.0 if higher else -1.0
-    todo = [(w, x, y) for w, x, y in pairs if values.get(x) and values.get(y)]
+    have = [(w, x, y, v) for w, x, y, v in todo if v.get(x) and v.get(y)]
     imps = stats.improvements(
-        [(sign * np.asarray(values[x]), sign * np.asarray(values[y])) for _, x, y in todo]
+        [(sign * np.asarray(v[x]), sign * np.asarray(v[y])) for _, x, y, v in have]
     )
-    return [(w, x, y, imp) for (w, x, y), imp in zip(todo, imps)]
+    return [(w, x, y, imp) for (w, x, y, _), imp in zip(have, imps)]
 
 
 def _p(imp: stats.Improvement) -> str:
@@ -182,10 +191,10 @@ def robust_comparisons(
     ε), P(X > Y) over seeds for each pair (X, Y) of ``pairs`` that has seeds on both sides;
     "better" is the perturbed side's: more captures for pursuers, fewer for evaders."""
     higher = str(df["side"].iloc[0]) == "pursuers" if len(df) else True
-    return [
-        (what, _compare([(what, x, y) for x, y in pairs], robust_values(df, *key), higher))
-        for what, key in _robust_measures(df)
-    ]
+    measures = _robust_measures(df)
+    todo = [(what, x, y, robust_values(df, *key)) for what, key in measures for x, y in pairs]
+    got = _compare_all(todo, higher)
+    return [(what, [c for c in got if c[0] == what]) for what, _ in measures]
 
 
 def comparison_pairs(algos: Sequence[str]) -> list[tuple[str, str]]:
@@ -264,7 +273,7 @@ def crossplay_section(out: Path) -> str:
     crossplay_figure(df, mat).savefig(dest / "crossplay.png")
     md = md.split("\n", 1)[1] if md.startswith("#") else md
     md = md.split("\n## Every pair")[0]  # the per-pair table stays in crossplay.md
-    comps = _crossplay_claims(df)
+    comps = crossplay_claims(df)
     rows = [
         f"| {w} | {LABEL.get(x, x)} > {LABEL.get(y, y)} | {_p(imp)} |" for w, x, y, imp in comps
     ]
@@ -287,18 +296,31 @@ def crossplay_section(out: Path) -> str:
     )
 
 
-def _crossplay_claims(df: pd.DataFrame) -> list[tuple[str, str, str, stats.Improvement]]:
+#: (side, what is ranked) of the cross-play comparisons: a pursuer seed's mean success over
+#: every evader policy, an evader seed's mean escape (1 - success) over every pursuer policy.
+CROSSPLAY_MEASURES = (
+    ("pursuers", "pursuers' success, all opponents"),
+    ("evaders", "evaders' escape, all opponents"),
+)
+
+
+def crossplay_seed_means(df: pd.DataFrame, side: str) -> dict[str, list[float]]:
+    """Per algorithm of ``side`` with trained seeds (not the scripted players), each seed's
+    mean over all its opponents: the pursuers' success rate, or the evaders' escape rate."""
+    algo, seed = f"{side}_algorithm", f"{side}_seed"
+    if algo not in df:
+        return {}
+    learned = df[df[seed].notna()]
+    means = {a: g.groupby(side)["success_rate"].mean() for a, g in learned.groupby(algo)}
+    return {a: (m if side == "pursuers" else 1.0 - m).tolist() for a, m in means.items()}
+
+
+def crossplay_claims(df: pd.DataFrame) -> list[tuple[str, str, str, stats.Improvement]]:
+    """(measure, X, Y, P(X > Y)) for the paper's orderings in cross-play, on each side."""
     rows = []
-    for side, sign, what in (
-        ("pursuers", 1.0, "pursuers' success, all opponents"),
-        ("evaders", -1.0, "evaders' escape, all opponents"),
-    ):
-        algo = f"{side}_algorithm"
-        learned = df[df[algo].isin(paper.ALGOS)] if algo in df else df.iloc[0:0]
-        values = {
-            a: (sign * g.groupby(side)["success_rate"].mean()).tolist()
-            for a, g in learned.groupby(algo)
-        }
+    for side, what in CROSSPLAY_MEASURES:
+        values = crossplay_seed_means(df, side)
+        values = {a: v for a, v in values.items() if a in paper.ALGOS}
         rows += _compare([(what, x, y) for x, y in PAPER_PAIRS], values)
     return rows
 
