@@ -87,6 +87,14 @@ def test_rollout_records_without_drawing(tmp_path: Path, capsys) -> None:
     record = json.loads((out / "metrics.json").read_text())
     assert [e["metrics"]["length"] for e in record["episodes"]] == [5, 5]
     assert str(out) in capsys.readouterr().out
+    # a second recording into the same folder: refused, then replaced on --overwrite
+    argv[argv.index("--episodes") + 1] = "1"
+    assert main([*argv, "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert f"--out {out} already holds a recording" in err and "--overwrite" in err
+    assert len(json.loads((out / "metrics.json").read_text())["episodes"]) == 2
+    assert main([*argv, "--no-progress", "--overwrite"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "trajectory-0.npz"]
 
 
 def test_render_draws_players_or_a_recorded_trajectory(tmp_path: Path, capsys) -> None:
@@ -115,6 +123,11 @@ def test_render_draws_players_or_a_recorded_trajectory(tmp_path: Path, capsys) -
     ):
         assert main(["render", "--trajectory", traj, *extra, "--out", str(tmp_path)]) == 2
         assert says in capsys.readouterr().err
+    # an earlier drawing of the episode is kept unless --overwrite
+    again = ["render", "--set", "max_steps=3", "--seed", "4", "--out", str(tmp_path / "c")]
+    assert main(again) == 2
+    assert "already holds a drawing of trajectory-0" in capsys.readouterr().err
+    assert main([*again, "--overwrite"]) == 0
 
 
 @pytest.mark.parametrize(
@@ -173,6 +186,9 @@ def test_demo(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert rate["lo"] <= rate["mean"] <= rate["hi"]
     assert "| greedy |" in (tmp_path / "summary.md").read_text()
     assert str(tmp_path) in capsys.readouterr().out
+    # a rerun into the same folder replaces the demo's own outputs
+    assert main(["demo", "--out", str(tmp_path), "--seed", "2", "--baselines-only"]) == 0
+    assert json.loads((tmp_path / "summary.json").read_text())["seed"] == 2
 
 
 # ------------------------------------------------------------------------- bad input

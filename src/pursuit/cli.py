@@ -415,6 +415,7 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
         out=Path(args.out),
         progress=not args.no_progress,
         checkpoint=args.checkpoint,
+        overwrite=args.overwrite,
     )
     return 0
 
@@ -445,7 +446,9 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
     if args.trajectory is not None:
         _refuse_beside_trajectory(args, (*PLAYING_FLAGS, "--episode"))
-        render_trajectory(args.trajectory, Path(args.out), animate=not args.no_animation)
+        render_trajectory(
+            args.trajectory, Path(args.out), not args.no_animation, overwrite=args.overwrite
+        )
         return 0
     render_players(
         args.pursuers_from or DEFAULT_PLAYERS[0],
@@ -457,6 +460,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
         animate=not args.no_animation,
         episode=args.episode or 0,
         checkpoint=args.checkpoint,
+        overwrite=args.overwrite,
     )
     return 0
 
@@ -829,6 +833,7 @@ def _play_parsers(sub: Any) -> None:
     p.add_argument("--episodes", type=int, default=1, help="episodes to record")
     p.add_argument("--seed", type=_seed_arg, default=0, help="seed of the starts (as evaluate's)")
     p.add_argument("--out", default="rollout-output", help="output folder")
+    p.add_argument("--overwrite", action="store_true", help="replace an earlier recording in --out")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(handler=_cmd_rollout)
 
@@ -851,6 +856,9 @@ def _play_parsers(sub: Any) -> None:
     p.add_argument("--seed", type=_seed_arg, help="seed of the start, as evaluate's (default: 0)")
     p.add_argument("--episode", type=_seed_arg, help="which episode of that seed (default: 0)")
     p.add_argument("--out", default="render-output", help="output folder")
+    p.add_argument(
+        "--overwrite", action="store_true", help="replace an earlier drawing of the episode"
+    )
     p.add_argument("--no-animation", action="store_true", help="PNG only, no GIF")
     p.set_defaults(handler=_cmd_render)
 

@@ -12,7 +12,8 @@ from matplotlib.figure import Figure
 from PIL import Image, ImageSequence
 
 from pursuit import ScenarioConfig, VecEnv, load_scenario
-from pursuit.errors import UsageError
+from pursuit.errors import UsageError, exit_code
+from pursuit.policies import render
 from pursuit.policies.draw import animate, plot_trajectories, render_frame, save_figure
 from pursuit.policies.evaluate import evaluate
 from pursuit.policies.render import record_players, render_players, render_trajectory
@@ -282,3 +283,61 @@ def test_an_out_at_or_under_a_file_is_refused_before_playing(
     assert str(info.value) == want
     assert not played  # refused before any work
     assert afile.read_text() == "not a folder\n"
+
+
+def test_an_earlier_recording_is_refused_before_playing_and_replaced_whole_by_overwrite(
+    tmp_path: Path, monkeypatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """rollout into a folder holding an earlier recording: refused (exit 2, naming its files)
+    before any episode is played; with overwrite the old recording goes as a whole — a
+    3-episode recording replaced by a 1-episode one leaves no trajectory-1/2 (nor their
+    drawings) beside a metrics.json that lists one episode."""
+    game = ("greedy", "random", "exp3", {"max_steps": 4}, 0)
+    record_players(*game, 3, tmp_path, False)
+    render_trajectory(tmp_path / "trajectory-2.npz", tmp_path, animate=False)
+    (tmp_path / "notes.txt").write_text("mine\n")  # not rollout's: kept
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    real, played = render._play, []
+    monkeypatch.setattr(render, "_play", lambda *a: played.append(1) or real(*a))
+    with pytest.raises(UsageError) as info:
+        record_players(*game, 1, tmp_path, False)
+    assert str(info.value) == (
+        f"--out {tmp_path} already holds a recording (metrics.json, trajectory-0.npz, "
+        "trajectory-1.npz and 1 more): pass --overwrite to replace it, or choose another --out"
+    )
+    assert not played and {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before
+    assert exit_code(info.value) == 2
+    capsys.readouterr()
+    paths = record_players(*game[:-1], 7, 1, tmp_path, False, overwrite=True)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "metrics.json",
+        "notes.txt",
+        "trajectory-0.npz",
+    ]
+    record = json.loads(paths["metrics"].read_text())
+    assert record["seed"] == 7 and len(record["episodes"]) == 1
+    assert "replaced the earlier recording" in capsys.readouterr().out
+
+
+def test_an_earlier_drawing_is_refused_before_playing_unless_overwrite(
+    tmp_path: Path, monkeypatch
+) -> None:
+    game = ("greedy", "still", "exp3", {"max_steps": 3})
+    first = render_players(*game, 1, tmp_path)
+    gif = first["animation"].read_bytes()
+    npz = _traj(max_steps=3).save(tmp_path / "rec" / "trajectory-0.npz")
+    monkeypatch.setattr(render, "_play", lambda *a: pytest.fail("played before the refusal"))
+    for draw in (
+        lambda **kw: render_players(*game, 2, tmp_path, **kw),
+        lambda **kw: render_trajectory(npz, tmp_path, **kw),
+    ):
+        with pytest.raises(UsageError, match=r"a drawing of trajectory-0 \(trajectory-0\.png"):
+            draw()
+    assert first["animation"].read_bytes() == gif  # untouched
+    monkeypatch.undo()
+    # overwrite without animation: the new PNG, and the old GIF (another episode) gone
+    again = render_players(*game, 2, tmp_path, False, overwrite=True)
+    assert set(again) == {"figure"}
+    assert sorted(p.name for p in tmp_path.iterdir() if p.is_file()) == ["trajectory-0.png"]
+    render_trajectory(npz, tmp_path, overwrite=True)
+    assert (tmp_path / "trajectory-0.gif").is_file()

@@ -99,8 +99,11 @@ def run_demo(
         bar.write(f"pursuit demo (seed {seed}): scripted baselines")
         for scenario, gif in (("paper", True), ("exp3", False)):
             folder = out / f"rollout-{scenario}"
-            rec = record_players("greedy", EVADERS, scenario, {}, seed, 1, folder, progress=False)
-            drawn = render_trajectory(rec["trajectories"][0], folder, animate=gif)
+            # the demo's own folders: a rerun replaces them
+            rec = record_players(
+                "greedy", EVADERS, scenario, {}, seed, 1, folder, False, overwrite=True
+            )
+            drawn = render_trajectory(rec["trajectories"][0], folder, gif, overwrite=True)
             paths.update({f"{scenario}_{k}": p for k, p in drawn.items()})
             paths[f"{scenario}_trajectory"] = rec["trajectories"][0]
             paths[f"{scenario}_metrics"] = rec["metrics"]

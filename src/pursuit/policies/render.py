@@ -10,7 +10,8 @@ objects or user objects with ``act`` (see :mod:`pursuit.policies.policy`).
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping
+import re
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -88,6 +89,7 @@ def record_players(
     out: Path | str = Path("rollout-output"),
     progress: bool = True,
     checkpoint: str = "newest",
+    overwrite: bool = False,
 ) -> dict[str, Any]:
     """Record ``episodes`` episodes of two players into ``out``; draws nothing.
 
@@ -97,6 +99,12 @@ def record_players(
     prints one summary line per episode and where the files went. Returns the paths
     (``trajectories``: list, ``metrics``). A run folder loads as :func:`pursuit.load_policy`
     with ``checkpoint`` ("newest" refuses a damaged newest checkpoint, "auto" falls back).
+
+    An earlier recording in ``out`` (its ``metrics.json`` or any ``trajectory-K.npz``) is
+    refused (:class:`UsageError`, exit 2) before anything is played, unless ``overwrite``:
+    then, once every episode has been played, it is replaced as a whole — its trajectories
+    and their drawings (``trajectory-K.png``/``.gif``) are removed, so no file of the old
+    recording stays beside the new ``metrics.json``.
     """
     from tqdm.auto import tqdm
 
@@ -105,12 +113,19 @@ def record_players(
     episodes = check_episodes(episodes, MAX_RECORDED)
     out = Path(out)
     check_output(out, "--out")  # a file at or above it: refused before playing, as the CLI does
+    earlier = recording_files(out)
+    _refuse_existing(out, earlier, "a recording", overwrite)
     trajs, files = [], []
     for k in tqdm(range(episodes), desc="rollout", unit="ep", disable=not progress, leave=False):
         traj = _play(pursuers, evaders, scenario, overrides, seed, k, checkpoint)
         traj.info["episode"] = k
         trajs.append(traj)
     out.mkdir(parents=True, exist_ok=True)
+    if earlier:
+        drawings = [p.with_suffix(ext) for p in earlier if p.suffix == ".npz" for ext in DRAWN]
+        for old in (*earlier, *drawings):
+            old.unlink(missing_ok=True)
+        print(f"replaced the earlier recording in {out} ({_names(earlier)})")
     for k, traj in enumerate(trajs):
         files.append(traj.save(out / f"trajectory-{k}.npz"))
         print(f"episode {k}: {summary_line(traj)}")
@@ -140,43 +155,93 @@ def render_players(
     animate: bool = True,
     episode: int = 0,
     checkpoint: str = "newest",
+    overwrite: bool = False,
 ) -> dict[str, Path]:
     """Play episode ``episode`` (K) of two players and draw it: ``trajectory-K.png`` and, if
     ``animate``, ``trajectory-K.gif`` in ``out`` — the names :func:`render_trajectory` gives
     ``pursuit rollout``'s ``trajectory-K.npz`` of the same episode. The scenario defaults to
     the first trained player's, else ``paper``; run folders load as
     :func:`pursuit.load_policy` with ``checkpoint``. Prints a one-line summary and where the
-    files went."""
-    check_output(out, "--out")  # before playing, as the CLI does
-    traj = _play(pursuers, evaders, scenario, overrides, seed, episode, checkpoint)
+    files went. An earlier drawing of that episode in ``out`` is refused (:class:`UsageError`,
+    exit 2) before playing, unless ``overwrite`` (then its ``.png`` and ``.gif`` are
+    replaced, and a ``.gif`` left from an animated drawing is removed when ``animate`` is
+    off)."""
     stem = f"trajectory-{episode}"
-    return _draw(traj, Path(out), f"{stem}.png", f"{stem}.gif", animate)
+    _check_drawing(Path(out), stem, overwrite)  # before playing, as the CLI does
+    traj = _play(pursuers, evaders, scenario, overrides, seed, episode, checkpoint)
+    return _draw(traj, Path(out), stem, animate)
 
 
 def render_trajectory(
-    path: Path | str, out: Path | str = Path("render-output"), animate: bool = True
+    path: Path | str,
+    out: Path | str = Path("render-output"),
+    animate: bool = True,
+    overwrite: bool = False,
 ) -> dict[str, Path]:
     """Draw a recorded episode (a ``trajectory-K.npz`` of ``pursuit rollout``): ``<name>.png``
-    and, if ``animate``, ``<name>.gif`` in ``out``."""
+    and, if ``animate``, ``<name>.gif`` in ``out``; an earlier drawing of that name is
+    refused unless ``overwrite``, as in :func:`render_players`."""
     path = Path(path)
     if not path.is_file():
         what = "is a folder, not a trajectory file" if path.is_dir() else "no such file"
         raise UsageError(f"--trajectory {path}: {what} (record one with pursuit rollout)")
-    check_output(out, "--out")
+    _check_drawing(Path(out), path.stem, overwrite)
     try:
         traj = Trajectory.load(path)
     except UsageError as exc:
         raise UsageError(f"--trajectory {exc}") from None
-    return _draw(traj, Path(out), f"{path.stem}.png", f"{path.stem}.gif", animate)
+    return _draw(traj, Path(out), path.stem, animate)
 
 
-def _draw(traj: Trajectory, out: Path, png: str, gif: str, animate: bool) -> dict[str, Path]:
+#: What a drawing of ``trajectory-K`` is made of: the figure and the animation.
+DRAWN = (".png", ".gif")
+_RECORDED = re.compile(r"trajectory-\d+\.npz")
+
+
+def recording_files(out: Path) -> list[Path]:
+    """The files of an earlier :func:`record_players` in ``out``: its ``metrics.json`` and
+    every ``trajectory-K.npz`` (episode order); empty when there is none."""
+    if not out.is_dir():
+        return []
+    found = [p for p in out.iterdir() if _RECORDED.fullmatch(p.name)]
+    found.sort(key=lambda p: int(p.stem.rpartition("-")[2]))
+    meta = out / "metrics.json"
+    return ([meta] if meta.exists() else []) + found
+
+
+def _names(paths: Sequence[Path]) -> str:
+    shown = ", ".join(p.name for p in paths[:3])
+    return shown + (f" and {len(paths) - 3} more" if len(paths) > 3 else "")
+
+
+def _refuse_existing(out: Path, found: Sequence[Path], what: str, overwrite: bool) -> None:
+    """A :class:`UsageError` naming ``found`` (earlier outputs in ``out``) unless
+    ``overwrite``: nothing a command wrote earlier is replaced without being asked."""
+    if found and not overwrite:
+        raise UsageError(
+            f"--out {out} already holds {what} ({_names(found)}): pass --overwrite to "
+            "replace it, or choose another --out"
+        )
+
+
+def _check_drawing(out: Path, stem: str, overwrite: bool) -> None:
+    """``out`` can take the drawing ``stem``.png/.gif (:func:`check_output`, and an earlier
+    drawing of that name refused unless ``overwrite``)."""
+    check_output(out, "--out")
+    found = [out / f"{stem}{ext}" for ext in DRAWN if (out / f"{stem}{ext}").exists()]
+    _refuse_existing(out, found, f"a drawing of {stem}", overwrite)
+
+
+def _draw(traj: Trajectory, out: Path, stem: str, animate: bool) -> dict[str, Path]:
     config = traj.scenario()
     out.mkdir(parents=True, exist_ok=True)
-    paths = {"figure": out / png}
+    paths = {"figure": out / f"{stem}.png"}
     save_figure(plot_trajectories(traj, config), paths["figure"])
+    gif = out / f"{stem}.gif"
     if animate:
-        paths["animation"] = write_animation(traj, config, out / gif)
+        paths["animation"] = write_animation(traj, config, gif)
+    else:
+        gif.unlink(missing_ok=True)  # an earlier animated drawing's, replaced by overwrite
     print(summary_line(traj))
     print(f"wrote {', '.join(str(p) for p in paths.values())}")
     return paths
