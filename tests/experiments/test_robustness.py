@@ -241,6 +241,27 @@ def test_all_measures_compared_in_one_call_equal_one_call_per_measure() -> None:
         assert [len(got) for _, got in alone] == [3, 3, 3]
 
 
+def test_grouped_comparisons_come_back_to_their_own_group() -> None:
+    """_compare_groups (one bootstrap call for the readings' tables, the ablation, the
+    cross-play sides) hands each group its own comparisons — a pair without seeds in one
+    group dropped there alone — equal to a call per group."""
+    from pursuit.experiments.report_robust import _compare_all, _compare_groups
+
+    a = {"maddpg": [0.8, 0.82, 0.84, 0.86], "imddpg": [0.4, 0.45, 0.5], "a2maddpg": [0.9, 0.91]}
+    b = {"maddpg": [0.3, 0.35, 0.4], "imddpg": [0.6, 0.65, 0.7, 0.75], "a2maddpg": []}
+    c = {"maddpg": [0.5, 0.5, 0.6], "imddpg": [0.5, 0.55, 0.6]}
+    pairs = (("a2maddpg", "maddpg"), ("maddpg", "imddpg"), ("a2maddpg", "imddpg"))
+    groups = [[(f"m{i}", x, y, v) for x, y in pairs] for i, v in enumerate((a, b, c))]
+    got = _compare_groups(groups)
+    assert got == [_compare_all(g) for g in groups]
+    assert [[(w, x, y) for w, x, y, _ in g] for g in got] == [
+        [("m0", *pairs[0]), ("m0", *pairs[1]), ("m0", *pairs[2])],
+        [("m1", *pairs[1])],
+        [("m2", *pairs[1])],
+    ]
+    assert got[0][1][3].verdict == "supported" and got[1][0][3].verdict == "contradicted"
+
+
 def test_report_rebuilds_a_robustness_folder_from_its_csv(tmp_path: Path, capsys) -> None:
     """`pursuit report DIR` on a `pursuit robustness --out DIR` folder rewrites its table and
     figure from the CSV alone (an upgrade's new sections appear; nothing is evaluated)."""

@@ -61,18 +61,33 @@ def _compare(
     return _compare_all([(w, x, y, values) for w, x, y in pairs], higher)
 
 
-def _compare_all(
-    todo: Sequence[tuple[str, str, str, dict[str, list[float]]]], higher: bool = True
-) -> list[tuple[str, str, str, stats.Improvement]]:
+Todo = tuple[str, str, str, dict[str, list[float]]]
+Comparison = tuple[str, str, str, stats.Improvement]
+
+
+def _compare_all(todo: Sequence[Todo], higher: bool = True) -> list[Comparison]:
     """:func:`_compare` of many measures, each (what, X, Y) with its own per-algorithm
     values, in one :func:`stats.improvements` call (an interval depends on its own seeds
     alone, so the result is the same as one call per measure, in a fraction of the time)."""
+    return _compare_groups([todo], higher)[0]
+
+
+def _compare_groups(
+    groups: Sequence[Sequence[Todo]], higher: bool = True
+) -> list[list[Comparison]]:
+    """:func:`_compare_all` of each group (a table's comparisons), all in one bootstrap
+    call, handed back group by group."""
     sign = 1.0 if higher else -1.0
-    have = [(w, x, y, v) for w, x, y, v in todo if v.get(x) and v.get(y)]
+    have = [
+        (g, *t) for g, todo in enumerate(groups) for t in todo if t[3].get(t[1]) and t[3].get(t[2])
+    ]
     imps = stats.improvements(
-        [(sign * np.asarray(v[x]), sign * np.asarray(v[y])) for _, x, y, v in have]
+        [(sign * np.asarray(v[x]), sign * np.asarray(v[y])) for _, _, x, y, v in have]
     )
-    return [(w, x, y, imp) for (w, x, y, _), imp in zip(have, imps)]
+    out: list[list[Comparison]] = [[] for _ in groups]
+    for (g, w, x, y, _), imp in zip(have, imps):
+        out[g].append((w, x, y, imp))
+    return out
 
 
 def _p(imp: stats.Improvement) -> str:
@@ -317,12 +332,12 @@ def crossplay_seed_means(df: pd.DataFrame, side: str) -> dict[str, list[float]]:
 
 def crossplay_claims(df: pd.DataFrame) -> list[tuple[str, str, str, stats.Improvement]]:
     """(measure, X, Y, P(X > Y)) for the paper's orderings in cross-play, on each side."""
-    rows = []
+    todo = []
     for side, what in CROSSPLAY_MEASURES:
         values = crossplay_seed_means(df, side)
         values = {a: v for a, v in values.items() if a in paper.ALGOS}
-        rows += _compare([(what, x, y) for x, y in PAPER_PAIRS], values)
-    return rows
+        todo += [(what, x, y, values) for x, y in PAPER_PAIRS]
+    return _compare_all(todo)
 
 
 # ------------------------------------------------------------------ ablation
@@ -356,8 +371,10 @@ def ablation_section(out: Path, seeds: Sequence[int]) -> str:
     under = "success under the worst attack, ε = 0.1"
     pairs = [(p, "maddpg") for p in ("a2maddpg-sa", "a2maddpg-al", "maddpg-noise", "a2maddpg")]
     pairs.append(("a2maddpg-sa", "maddpg-noise"))
-    comps = _compare([("clean success", x, y) for x, y in pairs], clean)
-    comps += _compare([(under, x, y) for x, y in pairs], worst)
+    comps = _compare_all(
+        [("clean success", x, y, clean) for x, y in pairs]
+        + [(under, x, y, worst) for x, y in pairs]
+    )
     claim_rows = _rows(comps)
     return (
         "\n## Ablation — which part of A2-MADDPG does the work\n\nPursuers of each variant "
@@ -410,7 +427,7 @@ READING_TEXT = {
 def readings_section(out: Path, seeds: Sequence[int]) -> str:
     if not (out / "eval" / "readings").is_dir():
         return ""
-    blocks = []
+    tables = {}
     for tag, text in READING_TEXT.items():
         folder = out / "eval" / ("exp4" if not tag else "readings")
         exp1 = [Cell(c.pursuers, c.evaders, tag) for c in cells("exp1")]
@@ -418,8 +435,14 @@ def readings_section(out: Path, seeds: Sequence[int]) -> str:
             c.pursuers: [per_seed(folder, c, seeds, col, k) for col, _, k in EVAL_COLS]
             for c in exp1
         }
-        if not any(v[0] for v in table.values()):
-            continue
+        if any(v[0] for v in table.values()):
+            tables[text] = table
+    success = [{a: v[0] for a, v in table.items()} for table in tables.values()]
+    compared = _compare_groups(
+        [[("success rate", x, y, s) for x, y in PAPER_PAIRS] for s in success]
+    )
+    blocks = []
+    for (text, table), comps in zip(tables.items(), compared):
         lines = [
             "| Algorithm | " + " | ".join(h for _, h, _ in EVAL_COLS) + " |",
             "|---" * (1 + len(EVAL_COLS)) + "|",
@@ -429,9 +452,6 @@ def readings_section(out: Path, seeds: Sequence[int]) -> str:
             f"| {LABEL[a]} | " + " | ".join(next(texts) for _ in vals) + " |"
             for a, vals in table.items()
         ]
-        comps = _compare(
-            [("success rate", x, y) for x, y in PAPER_PAIRS], {a: v[0] for a, v in table.items()}
-        )
         claim_rows = _rows(comps)
         means = {a: float(np.nanmean(v[0])) for a, v in table.items() if v[0]}
         order = " > ".join(LABEL[a] for a in sorted(means, key=lambda a: -means[a]))
