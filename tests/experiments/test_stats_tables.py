@@ -224,3 +224,55 @@ def test_a_readings_block_orders_only_the_algorithms_with_results(tmp_path: Path
     assert "Ordering of the means: not every algorithm has results yet (those with: " in beta
     assert "(those with: A2-MADDPG) (the paper: A2-MADDPG > MADDPG > IMDDPG)." in beta
     assert CLAIM_HEAD not in beta and "IMDDPG >" not in beta
+    # each block shows its own reading's numbers (the cells of all blocks are estimated
+    # in one bootstrap call and read back in order)
+    assert "| A2-MADDPG | 70.0 [70.0, 70.0] (n=3) |" in full
+    assert "| IMDDPG | 85.0 [" in full and "| MADDPG | 55.0 [" in full
+    assert "| A2-MADDPG | 80.0 [" in beta and "| IMDDPG | — |" in beta
+
+
+def test_the_ablation_section_shows_each_variant_and_strength_its_own_numbers(
+    tmp_path: Path,
+) -> None:
+    """Every variant's row, every comparison and every strength of the sensitivity lines
+    come from their own cell's seeds (all cells of a table estimated in one bootstrap call
+    and read back in order): each cell is given its own success rates here."""
+    from pursuit.experiments.grid import cells
+    from pursuit.experiments.report_robust import LABEL, ablation_section
+
+    base = {"maddpg": 0.3, "a2maddpg-sa": 0.6, "a2maddpg-al": 0.5, "maddpg-noise": 0.4}
+    base["a2maddpg"] = 0.7
+    tagged = {"eps0.001": 0.1, "eps0.05": 0.15, "eps0.1": 0.2, "sig0.01": 0.25, "sig0.1": 0.35}
+    folder = tmp_path / "eval" / "ablation"
+    folder.mkdir(parents=True)
+    for cell in cells("ablation"):
+        b = tagged[cell.tag] if cell.tag else base[cell.pursuers]
+        for seed in range(3):
+            hits = round(20 * (b + 0.05 * seed))  # seeds b, b + 0.05, b + 0.1: mean b + 0.05
+            pd.DataFrame(
+                {
+                    "success": [1] * hits + [0] * (20 - hits),
+                    "first_capture_step": [10.0 + seed] * 20,
+                    "collided_pursuers": [0] * 20,
+                    "collided_evaders": [0] * 20,
+                }
+            ).to_csv(folder / f"{cell.name(seed)}.csv", index=False)
+    text = ablation_section(tmp_path, [0, 1, 2])
+
+    def pct(b: float) -> str:
+        return f"{100 * b + 5:.1f} ["
+
+    for algo, b in base.items():
+        row = next(ln for ln in text.splitlines() if ln.startswith(f"| {LABEL[algo]} |"))
+        assert row.split(" | ")[2].startswith(pct(b)), row
+        assert row.split(" | ")[3].startswith("11.0 ["), row  # first capture: 10, 11, 12
+        assert row.endswith("| — |"), row  # no robustness suite in this folder
+    al = f"- {LABEL['a2maddpg-al']}, ε (adversarial step): "
+    al += f"0.001: {pct(0.1)}"
+    assert al in text and f"; 0.01: {pct(0.5)}" in text and f"; 0.1: {pct(0.2)}" in text
+    sa = f"- {LABEL['a2maddpg-sa']}, σ_s (state attack noise): 0.01: {pct(0.25)}"
+    assert sa in text and f"; 0.05: {pct(0.6)}" in text and f"; 0.1: {pct(0.35)}" in text
+    clean = [ln for ln in text.splitlines() if ln.startswith("| clean success |")]
+    assert len(clean) == 5 and all("**supported**" in ln for ln in clean[:4]), clean
+    assert f"{LABEL['a2maddpg-sa']} > {LABEL['maddpg-noise']}" in clean[4]
+    assert "**supported**" in clean[4]  # 0.6 against 0.4, all seeds apart

@@ -400,15 +400,20 @@ def _robust_frame(out: Path) -> pd.DataFrame | None:
 def _sensitivity(out: Path, seeds: Sequence[int]) -> str:
     folder = out / "eval" / "ablation"
     by_tag = {c.tag: c for c in cells("ablation")}
-    lines = []
+    parts = []
     for part, key, values, default, what in (
         ("a2maddpg-al", "eps", SENSITIVITY_EPS, 0.01, "ε (adversarial step)"),
         ("a2maddpg-sa", "sig", SENSITIVITY_SIGMA, 0.05, "σ_s (state attack noise)"),
     ):
         levels = sorted((*values, default))
         runs = [by_tag[f"{key}{v:g}"] if v != default else Cell(part, "maddpg") for v in levels]
-        texts = _texts([per_seed(folder, c, seeds, "success", 100.0) for c in runs])
-        row = [f"{v:g}: {t}" for v, t in zip(levels, texts)]
+        parts.append((part, what, levels, runs))
+    texts = iter(  # both parts' strengths in one bootstrap call
+        _texts([per_seed(folder, c, seeds, "success", 100.0) for *_, runs in parts for c in runs])
+    )
+    lines = []
+    for part, what, levels, _ in parts:
+        row = [f"{v:g}: {next(texts)}" for v in levels]
         lines.append(f"- {LABEL[part]}, {what}: " + "; ".join(row))
     return (
         "\nSensitivity — the pursuers' success rate (%) of each part alone at other strengths "
@@ -441,13 +446,14 @@ def readings_section(out: Path, seeds: Sequence[int]) -> str:
     compared = _compare_groups(
         [[("success rate", x, y, s) for x, y in PAPER_PAIRS] for s in success]
     )
+    # every reading's cells in one bootstrap call, read back table by table
+    texts = iter(_texts([v for table in tables.values() for vals in table.values() for v in vals]))
     blocks = []
     for (text, table), comps in zip(tables.items(), compared):
         lines = [
             "| Algorithm | " + " | ".join(h for _, h, _ in EVAL_COLS) + " |",
             "|---" * (1 + len(EVAL_COLS)) + "|",
         ]
-        texts = iter(_texts([v for vals in table.values() for v in vals]))
         lines += [
             f"| {LABEL[a]} | " + " | ".join(next(texts) for _ in vals) + " |"
             for a, vals in table.items()
