@@ -213,7 +213,7 @@ def test_all_measures_compared_in_one_call_equal_one_call_per_measure() -> None:
     """robust_comparisons batches every measure's pairs into one bootstrap call: each
     comparison equals the one its measure alone gives, under its own measure."""
     from pursuit.experiments.report_robust import (
-        _compare,
+        _compare_all,
         _robust_measures,
         comparison_pairs,
         robust_comparisons,
@@ -231,8 +231,9 @@ def test_all_measures_compared_in_one_call_equal_one_call_per_measure() -> None:
         alone = [
             (
                 what,
-                _compare(
-                    [(what, x, y) for x, y in pairs], robust_values(df, *key), side == "pursuers"
+                _compare_all(
+                    [(what, x, y, robust_values(df, *key)) for x, y in pairs],
+                    side == "pursuers",
                 ),
             )
             for what, key in _robust_measures(df)

@@ -54,21 +54,15 @@ def _texts(cells: Sequence[Sequence[float]], digits: int = 1) -> list[str]:
     ]
 
 
-def _compare(
-    pairs: Sequence[tuple[str, str, str]], values: dict[str, list[float]], higher: bool = True
-) -> list[tuple[str, str, str, stats.Improvement]]:
-    """(what, X, Y, P(X > Y)) for each (what, X, Y) whose two sides have seeds."""
-    return _compare_all([(w, x, y, values) for w, x, y in pairs], higher)
-
-
+#: (what, X, Y, per-algorithm seed values) of one comparison to make, and its result.
 Todo = tuple[str, str, str, dict[str, list[float]]]
 Comparison = tuple[str, str, str, stats.Improvement]
 
 
 def _compare_all(todo: Sequence[Todo], higher: bool = True) -> list[Comparison]:
-    """:func:`_compare` of many measures, each (what, X, Y) with its own per-algorithm
-    values, in one :func:`stats.improvements` call (an interval depends on its own seeds
-    alone, so the result is the same as one call per measure, in a fraction of the time)."""
+    """(what, X, Y, P(X > Y)) for each (what, X, Y, values) whose two sides have seeds, in
+    one :func:`stats.improvements` call (an interval depends on its own seeds alone, so the
+    result is the same as one call per measure, in a fraction of the time)."""
     return _compare_groups([todo], higher)[0]
 
 
@@ -207,9 +201,8 @@ def robust_comparisons(
     "better" is the perturbed side's: more captures for pursuers, fewer for evaders."""
     higher = str(df["side"].iloc[0]) == "pursuers" if len(df) else True
     measures = _robust_measures(df)
-    todo = [(what, x, y, robust_values(df, *key)) for what, key in measures for x, y in pairs]
-    got = _compare_all(todo, higher)
-    return [(what, [c for c in got if c[0] == what]) for what, _ in measures]
+    todo = [[(what, x, y, robust_values(df, *key)) for x, y in pairs] for what, key in measures]
+    return [(what, got) for (what, _), got in zip(measures, _compare_groups(todo, higher))]
 
 
 def comparison_pairs(algos: Sequence[str]) -> list[tuple[str, str]]:
