@@ -19,13 +19,14 @@ from pursuit.training.batch import member_dir
 
 SEEDS = "2,5"
 EPISODES = 100
+FOREVER = 10**6  # episodes: a first writer that never finishes on its own
 
 
-def _argv(batch: Path, resume: str | None = None) -> list[str]:
+def _argv(batch: Path, resume: str | None = None, episodes: int = EPISODES) -> list[str]:
     argv = ["train", "--run-dir", str(batch), "--no-progress"]
     if resume is None:
         argv += ["--preset", "smoke", "--seeds", SEEDS, "--pursuers", "a2maddpg"]
-        for k, v in {**SMALL, "episodes": EPISODES}.items():
+        for k, v in {**SMALL, "episodes": episodes}.items():
             argv += ["--set", f"train.{k}={v}"]
     else:
         argv += ["--resume"] if resume == "yes" else ["--resume", resume]
@@ -78,7 +79,9 @@ def test_sigterm_saves_every_member_exits_75_and_resumes_exactly(
 
 def test_a_second_writer_of_a_batch_is_refused(tmp_path: Path, children) -> None:
     batch = tmp_path / "b"
-    first = children.start(pursuit_cmd(_argv(batch)))
+    # still training when the second arrives: a 100-episode batch could finish first on a
+    # quiet machine, and the resume of a finished batch rightly exits 0
+    first = children.start(pursuit_cmd(_argv(batch, episodes=FOREVER)))
     end = time.monotonic() + 120
     while not (batch / ".lock").is_file():
         assert time.monotonic() < end and not first.exited(), first.stderr()
