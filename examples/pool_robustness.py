@@ -1,0 +1,101 @@
+"""Pool the robustness suites of two reproductions into one comparison over all their seeds.
+
+Two reproductions of the same experiments with different code (or BLAS) draw every training
+seed anew (the training is chaotic: README, "Does today's code give these numbers?"), so
+their seeds are independent draws of each algorithm, and together they rank the algorithms
+with twice the seeds. This reads each folder's ``eval/robust/<side>.csv`` (Experiment 1's
+pursuers, or Experiment 2's evaders, each against its own trained opponents), keeps the
+runs of the three learners of that experiment, and prints the report's robustness
+comparisons — P(X > Y) over the pooled seeds, with its 95 % stratified-bootstrap interval
+and verdict — as a Markdown table::
+
+    python examples/pool_robustness.py docs/results/paper docs/results/paper-recheck
+
+The two folders must be different reproductions of one scale (the same folder twice would
+count every seed twice).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections import Counter
+from pathlib import Path
+
+import pandas as pd
+
+from pursuit.experiments.report_robust import robust_comparisons
+from pursuit.experiments.robustness_view import read_robustness
+from pursuit.experiments.stats import fmt_ci
+
+PAIRS = [("a2maddpg", "maddpg"), ("maddpg", "imddpg"), ("a2maddpg", "imddpg")]
+# each side's runs of the paper's learners: "p-<learner>_e-maddpg_sK" / "p-maddpg_e-<learner>_sK"
+RUNS = {
+    "pursuers": tuple(f"runs/p-{a}_e-maddpg_s" for a in ("imddpg", "maddpg", "a2maddpg")),
+    "evaders": tuple(f"runs/p-maddpg_e-{a}_s" for a in ("imddpg", "maddpg", "a2maddpg")),
+}
+
+
+def _scale(folder: Path) -> str:
+    meta = folder / "reproduce.json"
+    if not meta.is_file():
+        sys.exit(f"error: {folder} holds no reproduce.json: not a pursuit reproduce --out folder")
+    return str(json.loads(meta.read_text())["scale"])
+
+
+def pooled(folders: list[Path], side: str) -> pd.DataFrame:
+    """The side's rows of every folder's learner runs, each run named by its folder."""
+    frames = []
+    for i, folder in enumerate(folders):
+        df = read_robustness(folder / "eval" / "robust" / f"{side}.csv")
+        df = df[df["run"].astype(str).str.startswith(RUNS[side])].copy()
+        df["run"] = f"{i}:" + df["run"].astype(str)
+        frames.append(df)
+    return pd.concat(frames, ignore_index=True)
+
+
+def table(df: pd.DataFrame) -> list[str]:
+    rows = [
+        "| measure | X > Y | P(X > Y) [95 % CI] | seeds X / Y | verdict |",
+        "|---|---|---|---|---|",
+    ]
+    count: Counter[tuple[str, str, str]] = Counter()
+    for what, got in robust_comparisons(df, PAIRS):
+        for _, x, y, imp in got:
+            v = f"**{imp.verdict}**" if imp.verdict != "inconclusive" else imp.verdict
+            rows.append(
+                f"| {what} | {x} > {y} | {fmt_ci(imp.p, imp.lo, imp.hi, 2)} | "
+                f"{imp.n_x} / {imp.n_y} | {v} |"
+            )
+            count[(x, y, imp.verdict)] += 1
+    rows.append("")
+    for x, y in PAIRS:
+        n = {v: count[(x, y, v)] for v in ("supported", "contradicted", "inconclusive")}
+        rows.append(f"- {x} > {y}: " + ", ".join(f"{k} {c}" for k, c in n.items()))
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("folders", nargs=2, type=Path, help="two pursuit reproduce --out folders")
+    ap.add_argument("--side", choices=sorted(RUNS), default="pursuers", help="the team perturbed")
+    args = ap.parse_args(argv)
+    a, b = args.folders
+    if a.resolve() == b.resolve():
+        sys.exit("error: the same folder twice would count each of its seeds twice")
+    scales = {_scale(a), _scale(b)}
+    if len(scales) > 1:
+        sys.exit(f"error: the folders are reproductions of different scales {sorted(scales)}")
+    for folder in (a, b):
+        if not (folder / "eval" / "robust" / f"{args.side}.csv").is_file():
+            sys.exit(f"error: {folder} holds no eval/robust/{args.side}.csv (reproduce robust)")
+    df = pooled([a, b], args.side)
+    seeds = df.groupby("algorithm")["run"].nunique().to_dict()
+    print(f"{args.side}, {a} + {b}: seeds per learner {seeds}\n")
+    print("\n".join(table(df)))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

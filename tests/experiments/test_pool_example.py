@@ -1,0 +1,65 @@
+"""examples/pool_robustness.py: two reproductions' robustness suites pooled over their seeds."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from pursuit.experiments import stats
+
+ROOT = Path(__file__).resolve().parents[2]
+RESULTS = ROOT / "docs" / "results"
+
+
+def _example():
+    spec = importlib.util.spec_from_file_location(
+        "pool_example", ROOT / "examples" / "pool_robustness.py"
+    )
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _seeds(folder: Path, algo: str, family: str, level: float) -> list[float]:
+    """One learner's per-seed success rates at one level, read straight from the CSV."""
+    df = pd.read_csv(folder / "eval" / "robust" / "pursuers.csv")
+    df = df[df["run"].str.startswith(f"runs/p-{algo}_e-maddpg_s")]
+    sub = df[(df["family"] == family) & df["variant"].isna() & np.isclose(df["level"], level)]
+    return sub["success_rate"].tolist()
+
+
+def test_pooled_comparisons_read_every_seed_of_both_folders(capsys) -> None:
+    ex = _example()
+    a, b = RESULTS / "paper", RESULTS / "paper-recheck"
+    assert ex.main([str(a), str(b)]) == 0
+    out = capsys.readouterr().out
+    assert "{'a2maddpg': 20, 'imddpg': 20, 'maddpg': 20}" in out
+    rows = [r for r in out.splitlines() if r.startswith("| ") and "> " in r and "measure" not in r]
+    assert rows and all("| 20 / 20 |" in r for r in rows)
+    # the pooled P(A2 > MADDPG) under the strongest observation noise is the bootstrap of both
+    # folders' seeds together
+    x = _seeds(a, "a2maddpg", "obs_noise", 1.0) + _seeds(b, "a2maddpg", "obs_noise", 1.0)
+    y = _seeds(a, "maddpg", "obs_noise", 1.0) + _seeds(b, "maddpg", "obs_noise", 1.0)
+    assert len(x) == len(y) == 20
+    (imp,) = stats.improvements([(np.asarray(x), np.asarray(y))])
+    want = f"| obs_noise 1 | a2maddpg > maddpg | {stats.fmt_ci(imp.p, imp.lo, imp.hi, 2)} |"
+    assert want in out
+
+
+def test_one_folder_twice_or_no_reproduction_is_refused(tmp_path) -> None:
+    ex = _example()
+    paper = str(RESULTS / "paper")
+    with pytest.raises(SystemExit, match="same folder twice"):
+        ex.main([paper, paper])
+    with pytest.raises(SystemExit, match=r"no reproduce\.json"):
+        ex.main([paper, str(tmp_path)])
+    with pytest.raises(SystemExit, match=r"different scales \['paper', 'quick'\]"):
+        ex.main([paper, str(RESULTS / "recheck")])
+    (tmp_path / "reproduce.json").write_text('{"scale": "paper"}')
+    with pytest.raises(SystemExit, match=r"no eval/robust/pursuers\.csv"):
+        ex.main([paper, str(tmp_path)])
