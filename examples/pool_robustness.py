@@ -7,7 +7,8 @@ with twice the seeds. This reads each folder's ``eval/robust/<side>.csv`` (Exper
 pursuers, or Experiment 2's evaders, each against its own trained opponents), keeps the
 runs of the three learners of that experiment, and prints the report's robustness
 comparisons — P(X > Y) over the pooled seeds, with its 95 % stratified-bootstrap interval
-and verdict — as a Markdown table::
+and verdict — as a Markdown table, then the same question asked of each seed's change from
+its own unperturbed success (does a learner *degrade less*?)::
 
     python examples/pool_robustness.py docs/results/paper docs/results/paper-recheck
 
@@ -25,7 +26,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from pursuit.experiments.report_robust import robust_comparisons
+from pursuit.experiments.report_robust import changes_md, robust_comparisons
 from pursuit.experiments.robustness_view import read_robustness
 from pursuit.experiments.stats import fmt_ci
 
@@ -94,6 +95,7 @@ def main(argv: list[str] | None = None) -> int:
     seeds = df.groupby("algorithm")["run"].nunique().to_dict()
     print(f"{args.side}, {a} + {b}: seeds per learner {seeds}\n")
     print("\n".join(table(df)))
+    print(f"\nDoes it degrade less? {changes_md(df, PAIRS)}", end="")
     return 0
 
 

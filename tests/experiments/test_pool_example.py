@@ -39,7 +39,8 @@ def test_pooled_comparisons_read_every_seed_of_both_folders(capsys) -> None:
     assert ex.main([str(a), str(b)]) == 0
     out = capsys.readouterr().out
     assert "{'a2maddpg': 20, 'imddpg': 20, 'maddpg': 20}" in out
-    rows = [r for r in out.splitlines() if r.startswith("| ") and "> " in r and "measure" not in r]
+    levels = out.split("Does it degrade less?")[0].splitlines()
+    rows = [r for r in levels if r.startswith("| ") and "> " in r and "measure" not in r]
     assert rows and all("| 20 / 20 |" in r for r in rows)
     # the pooled P(A2 > MADDPG) under the strongest observation noise is the bootstrap of both
     # folders' seeds together
@@ -49,6 +50,10 @@ def test_pooled_comparisons_read_every_seed_of_both_folders(capsys) -> None:
     (imp,) = stats.improvements([(np.asarray(x), np.asarray(y))])
     want = f"| obs_noise 1 | a2maddpg > maddpg | {stats.fmt_ci(imp.p, imp.lo, imp.hi, 2)} |"
     assert want in out
+    # and whether a learner degrades less: each pooled seed's change from its own clean row
+    block = out.split("Does it degrade less?")[1]
+    line = next(r for r in block.splitlines() if r.startswith("| obs_noise 1 |"))
+    assert line.count(" 20/20") == 3 and "(n=20)" in line
 
 
 def test_one_folder_twice_or_no_reproduction_is_refused(tmp_path) -> None:

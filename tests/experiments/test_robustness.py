@@ -263,6 +263,99 @@ def test_grouped_comparisons_come_back_to_their_own_group() -> None:
     assert got[0][1][3].verdict == "supported" and got[1][0][3].verdict == "contradicted"
 
 
+def _change_frame(side: str, clean: dict[str, list[float]], drop: dict[str, float]) -> pd.DataFrame:
+    """Hand-made rows: per algorithm, one seed per clean success rate; obs_noise 0.5 moves
+    each seed by the algorithm's ``drop`` (down for pursuers, up for evaders) plus a small
+    per-seed wobble; a shift to the game as trained changes nothing."""
+    sign = -1.0 if side == "pursuers" else 1.0
+    rows = []
+    for algo, vals in clean.items():
+        for seed, rate in enumerate(vals):
+            moved = rate + sign * (drop[algo] + 0.01 * (seed % 3))
+            for fam, var, level, r in (
+                ("clean", "", 0.0, rate),
+                ("obs_noise", "", 0.5, moved),
+                ("shift", "obstacle_speed", 0.0, rate),
+            ):
+                rows.append(
+                    {c: 0.0 for c in COLUMNS}
+                    | {"family": fam, "variant": var, "level": level, "algorithm": algo}
+                    | {"seed": seed, "run": f"{algo}-{seed}", "side": side, "opponent": "own"}
+                    | {"success_rate": r, "episodes": 100, "worst_of": ""}
+                )
+    return pd.DataFrame(rows)[list(COLUMNS)]
+
+
+@pytest.mark.parametrize("side", ["pursuers", "evaders"])
+def test_degrading_less_is_told_apart_from_doing_better(side: str) -> None:
+    """A2-MADDPG starts lower and loses less: under noise its level loses to MADDPG's but
+    its change from its own clean success wins — from each side's view (pursuers lose
+    captures, evaders get caught more). The changes pair each perturbed row with its own
+    run's clean row, whatever the row order."""
+    from pursuit.experiments.report_robust import (
+        robust_change_comparisons,
+        robust_changes,
+        robust_comparisons,
+    )
+
+    hi, lo = [0.86, 0.88, 0.9, 0.92, 0.94, 0.96], [0.56, 0.58, 0.6, 0.62, 0.64, 0.66]
+    clean = {"maddpg": hi, "a2maddpg": lo} if side == "pursuers" else {"maddpg": lo, "a2maddpg": hi}
+    drop = {"maddpg": 0.15, "a2maddpg": 0.02}
+    df = _change_frame(side, clean, drop).sample(frac=1.0, random_state=3)  # rows shuffled
+    pairs = [("a2maddpg", "maddpg")]
+    sign = -1.0 if side == "pursuers" else 1.0
+    got = robust_changes(df, "obs_noise", "", 0.5)
+    for algo in clean:
+        expect = sorted(sign * (drop[algo] + 0.01 * (s % 3)) for s in range(6))
+        assert sorted(got[algo]) == pytest.approx(expect)
+    levels = dict(robust_comparisons(df, pairs))
+    assert levels["obs_noise 0.5"][0][3].verdict == "contradicted"  # lower under noise
+    rows, same = robust_change_comparisons(df, pairs)
+    assert [what for what, _, _ in rows] == ["obs_noise 0.5"]
+    assert rows[0][2][0][3].verdict == "supported"  # but it degrades less
+    assert same == ["shift obstacle_speed = 0"]
+    md = robustness_table(df)
+    block = md.split("## Degradation from the unperturbed policy")[1]
+    assert "shift obstacle_speed = 0: no seed's success changed" in block
+    line = next(x for x in block.splitlines() if x.startswith("| obs_noise 0.5 |"))
+    cells = [c.strip() for c in line.strip("|").split("|")]
+    assert cells[1].startswith("-16.0 " if side == "pursuers" else "16.0 ")  # MADDPG, points
+    assert cells[2].startswith("-3.0 " if side == "pursuers" else "3.0 ")  # A2-MADDPG
+    assert cells[3].endswith("**supported**")
+
+
+def test_a_run_without_its_clean_row_is_left_out_of_the_changes() -> None:
+    from pursuit.experiments.report_robust import robust_changes
+
+    df = _change_frame("pursuers", {"maddpg": [0.8, 0.9, 0.85]}, {"maddpg": 0.1})
+    df = df[~((df["family"] == "clean") & (df["run"] == "maddpg-1"))]
+    got = robust_changes(df, "obs_noise", "", 0.5)["maddpg"]
+    assert math.isnan(got[1]) and got[0] == pytest.approx(-0.1) and got[2] == pytest.approx(-0.12)
+
+
+def test_the_report_asks_whether_a_policy_degrades_less(tmp_path: Path) -> None:
+    from pursuit.experiments.report_robust import robust_section
+
+    clean = {"imddpg": [0.5, 0.52, 0.54], "maddpg": [0.9, 0.92, 0.94], "a2maddpg": [0.7, 0.72]}
+    df = _change_frame("pursuers", clean, {"imddpg": 0.05, "maddpg": 0.3, "a2maddpg": 0.1})
+    (tmp_path / "eval" / "robust").mkdir(parents=True)
+    df.to_csv(tmp_path / "eval" / "robust" / "pursuers.csv", index=False)
+    md = robust_section(tmp_path)
+    block = md.split("**Does it degrade less?**")[1]
+    head = next(x for x in block.splitlines() if x.startswith("| Measure"))
+    assert head == (
+        "| Measure | IMDDPG: change (points) | MADDPG: change (points) | "
+        "A2-MADDPG: change (points) | A2-MADDPG > MADDPG | MADDPG > IMDDPG | "
+        "A2-MADDPG > IMDDPG |"
+    )
+    line = next(x for x in block.splitlines() if x.startswith("| obs_noise 0.5 |"))
+    assert line.endswith(
+        "| 1.00 [1.00, 1.00] 2/3 **supported** | 0.00 [0.00, 0.00] 3/3 **contradicted** "
+        "| 0.00 [0.00, 0.00] 2/3 **contradicted** |"
+    )
+    assert "(n=2)" in line and "(1 supported, 2 contradicted, 0 inconclusive)" in block
+
+
 def test_report_rebuilds_a_robustness_folder_from_its_csv(tmp_path: Path, capsys) -> None:
     """`pursuit report DIR` on a `pursuit robustness --out DIR` folder rewrites its table and
     figure from the CSV alone (an upgrade's new sections appear; nothing is evaluated)."""

@@ -188,6 +188,9 @@ def robust_section(out: Path) -> str:
             + "\n".join(lines)
             + "\n"
         )
+        changes = changes_md(df, [p for p in PAPER_PAIRS if {*p} <= set(df["algorithm"])])
+        if changes:
+            parts.append(f"\n**Does it degrade less?** {changes}")
     if not parts:
         return ""
     return "\n## Robustness — policies under test-time perturbation\n" + "".join(parts)
@@ -203,6 +206,96 @@ def robust_comparisons(
     measures = _robust_measures(df)
     todo = [[(what, x, y, robust_values(df, *key)) for x, y in pairs] for what, key in measures]
     return [(what, got) for (what, _), got in zip(measures, _compare_groups(todo, higher))]
+
+
+def robust_changes(
+    df: pd.DataFrame, family: str, variant: str, level: float
+) -> dict[str, list[float]]:
+    """Per algorithm, each seed's change in success rate at one perturbation level from its
+    own unperturbed evaluation (perturbed − clean; both play the same episodes, so the
+    difference is paired within the seed). A run without a clean row gives NaN (left out)."""
+    key = ["run", "opponent"]
+    clean = df[df["family"] == "clean"].drop_duplicates(key).set_index(key)["success_rate"]
+    sub = df[(df["family"] == family) & (df["variant"] == variant) & np.isclose(df["level"], level)]
+    out = {}
+    for algo, g in sub.groupby("algorithm"):
+        base = clean.astype(float).reindex(pd.MultiIndex.from_frame(g[key])).to_numpy()
+        out[str(algo)] = (g["success_rate"].astype(float).to_numpy() - base).tolist()
+    return out
+
+
+#: (measure, per-algorithm per-seed changes, the comparisons of those changes).
+ChangeRow = tuple[str, dict[str, list[float]], list[Comparison]]
+
+
+def robust_change_comparisons(
+    df: pd.DataFrame, pairs: Sequence[tuple[str, str]]
+) -> tuple[list[ChangeRow], list[str]]:
+    """Does a policy *degrade less*? Per perturbed measure (each family's strongest level,
+    the worst attack at each ε), each seed's change from its own clean success
+    (:func:`robust_changes`) and P(X's change is better than Y's) — a smaller loss of
+    captures for pursuers, a smaller rise for evaders — for each pair with seeds on both
+    sides. Measures that change no seed's success at all (a shift to the game as trained,
+    such as ``obstacle_speed = 0``) are handed back apart, by name, not compared."""
+    higher = str(df["side"].iloc[0]) == "pursuers" if len(df) else True
+    kept, same = [], []
+    for what, key in _robust_measures(df):
+        if key[0] == "clean":
+            continue
+        changes = robust_changes(df, *key)
+        if all(v == 0.0 for vals in changes.values() for v in vals):
+            same.append(what)
+        else:
+            kept.append((what, changes))
+    todo = [[(what, x, y, ch) for x, y in pairs] for what, ch in kept]
+    got = _compare_groups(todo, higher)
+    return [(what, ch, g) for (what, ch), g in zip(kept, got)], same
+
+
+def changes_md(df: pd.DataFrame, pairs: Sequence[tuple[str, str]]) -> str:
+    """The "degrades less" table: per measure, each algorithm's mean change in success rate
+    (percentage points, 95 % interval over seeds) and P(X > Y) of the changes per pair."""
+    rows, same = robust_change_comparisons(df, pairs)
+    if not rows or not pairs:
+        return ""
+    have = set(df["algorithm"].astype(str))
+    algos = [a for a in (*paper.ALGOS, *sorted(have)) if a in have]
+    algos = list(dict.fromkeys(algos))
+    texts = iter(_texts([[100.0 * v for v in ch.get(a, [])] for _, ch, _ in rows for a in algos]))
+    higher = str(df["side"].iloc[0]) == "pursuers"
+    comps = [c for _, _, got in rows for c in got]
+    count = _verdicts(comps)
+    head = [f"{LABEL.get(a, a)}: change (points)" for a in algos]
+    head += [f"{LABEL.get(x, x)} > {LABEL.get(y, y)}" for x, y in pairs]
+    lines = [
+        "| Measure | " + " | ".join(head) + " |",
+        "|---|" + "---|" * len(head),
+    ]
+    for what, _, got in rows:
+        by_pair = {(x, y): imp for _, x, y, imp in got}
+        cells = [next(texts) for _ in algos]
+        cells += [_p(by_pair[p]) if p in by_pair else "—" for p in pairs]
+        lines.append(f"| {what} | " + " | ".join(cells) + " |")
+    note = (
+        f" {', '.join(same)}: no seed's success changed (the game as trained); not compared."
+        if same
+        else ""
+    )
+    return (
+        "A policy that captures less unperturbed can also capture less under error and still "
+        "lose less: *more robust* may mean *degrades less*. Per seed, the change in success "
+        "rate from its own unperturbed evaluation (the same episodes; percentage points, "
+        f"{'a loss of captures is negative' if higher else 'a rise in captures is positive'}),"
+        " its mean over seeds [95 % CI], and P(X > Y): the probability that the perturbation "
+        "costs a seed of X less (or helps it more) than a seed of Y "
+        f"({count['supported']} supported, {count['contradicted']} contradicted, "
+        f"{count['inconclusive']} inconclusive). A policy with little to lose (one that rarely "
+        "captures, or an evader rarely caught) gains here: read it beside the levels."
+        + note
+        + "\n\n"
+        + "\n".join(lines)
+        + "\n"
+    )
 
 
 def comparison_pairs(algos: Sequence[str]) -> list[tuple[str, str]]:
@@ -225,6 +318,7 @@ def comparisons_md(df: pd.DataFrame) -> list[str]:
     if not comps:
         return []
     count = _verdicts(comps)
+    changes = changes_md(df, pairs).rstrip()
     return [
         "",
         "## Comparisons",
@@ -238,7 +332,7 @@ def comparisons_md(df: pd.DataFrame) -> list[str]:
         "",
         CLAIM_HEAD,
         *_rows(comps),
-    ]
+    ] + (["", "## Degradation from the unperturbed policy", "", changes] if changes else [])
 
 
 def _robust_measures(df: pd.DataFrame) -> list[tuple[str, tuple[str, str, float]]]:
