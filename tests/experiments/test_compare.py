@@ -113,6 +113,9 @@ def test_the_committed_quick_results_reproduce_themselves() -> None:
     assert claims.groupby("table").size().to_dict() == {
         "table3": 18, "table4": 18, "table6": 6, "table7": 6, "exp3": 3,
         "robust/pursuers": 60, "robust/evaders": 60, "crossplay": 6,
+        # each seed's change from its clean success: 16 measures a side (the 19 perturbed
+        # ones less the 3 shifts to the game as trained) × 3 pairs
+        "robust/pursuers, change from clean": 48, "robust/evaders, change from clean": 48,
     }  # fmt: skip
 
 
@@ -176,12 +179,16 @@ def test_a_weaker_robustness_level_is_found_and_the_clean_policy_counts_once(
     assert differ["verdict"].iloc[0] == "B higher" and differ["p_a_higher"].iloc[0] == 0.0
     assert differ["mean_a"].iloc[0] == pytest.approx(np.mean(RATES["a2maddpg"]) - 0.4)
     claims = compare_claims(a, b)
-    assert set(claims["table"]) == {f"robust/{side}"}  # no claims.csv in either
-    claims = claims.set_index(["row", "better", "worse"])
-    moved = claims.loc[("obs_noise 0.5", "a2maddpg", "maddpg")]
-    assert moved["verdict_b"] == "inconclusive" and not moved["agree"]
-    assert moved["verdict_a"] == ("contradicted" if side == "pursuers" else "supported")
-    assert claims.drop(index=("obs_noise 0.5", "a2maddpg", "maddpg"))["agree"].all()
+    change = f"robust/{side}, change from clean"  # does a policy degrade less?
+    assert set(claims["table"]) == {f"robust/{side}", change}  # no claims.csv in either
+    claims = claims.set_index(["table", "row", "better", "worse"])
+    for table in (f"robust/{side}", change):  # the level moved, and so did its change
+        moved = claims.loc[(table, "obs_noise 0.5", "a2maddpg", "maddpg")]
+        assert moved["verdict_b"] == "inconclusive" and not moved["agree"]
+        assert moved["verdict_a"] == ("contradicted" if side == "pursuers" else "supported")
+    moved = [(t, "obs_noise 0.5", "a2maddpg", "maddpg") for t in (f"robust/{side}", change)]
+    assert claims.drop(index=moved)["agree"].all()
+    assert "attack_pgd: mad 0.2" in claims.loc[change].index.get_level_values("row")
 
 
 def _crossplay_rows(evaders_lower: float = 0.0) -> list:

@@ -296,19 +296,23 @@ def claims(folder: Path) -> pd.DataFrame:
     from pursuit.experiments.report_robust import (
         PAPER_PAIRS,
         crossplay_claims,
+        robust_change_comparisons,
         robust_comparisons,
     )
 
     parts = [CLAIMS.read(folder / "claims.csv")] if (folder / "claims.csv").is_file() else []
     recs = []
     for group, df in _evaluations(folder).items():
+        tables = []
         if group == CROSSPLAY:
-            got = crossplay_claims(df)
+            tables.append((group, crossplay_claims(df)))
         else:
-            got = [c for _, comps in robust_comparisons(df, PAPER_PAIRS) for c in comps]
+            tables.append((group, [c for _, cs in robust_comparisons(df, PAPER_PAIRS) for c in cs]))
+            changes, _ = robust_change_comparisons(df, PAPER_PAIRS)
+            tables.append((f"{group}, change from clean", [c for _, _, cs in changes for c in cs]))
         recs += [
             {
-                "table": group,
+                "table": table,
                 "row": what,
                 "better": x,
                 "worse": y,
@@ -317,6 +321,7 @@ def claims(folder: Path) -> pd.DataFrame:
                 "hi": imp.hi,
                 "verdict": imp.verdict,
             }
+            for table, got in tables
             for what, x, y, imp in got
         ]
     parts.append(pd.DataFrame.from_records(recs, columns=list(CLAIMS.columns)))
@@ -362,6 +367,8 @@ GROUP_NAMES = {
     "robust/evaders": "Robustness, evaders (success rate against them)",
     CROSSPLAY: "Cross-play (each seed's mean over all opponents)",
 }
+#: The "degrades less" claims (each seed's change from its clean success) sit with their side.
+GROUP_NAMES |= {f"{g}, change from clean": GROUP_NAMES[g] for g in ROBUST}
 
 
 def _sections(frame: pd.DataFrame) -> list[tuple[str, pd.DataFrame]]:
