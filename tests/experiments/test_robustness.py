@@ -154,6 +154,16 @@ def test_worst_case_is_the_lowest_for_pursuers_and_the_highest_for_evaders() -> 
     pd.testing.assert_frame_equal(with_worst_case(df), df)  # idempotent
 
 
+def _row(side: str, algo: str, seed: int, fam: str, var: str, level: float, rate: float) -> dict:
+    """One hand-made robustness row: run ``{algo}-{seed}`` against its own opponent."""
+    return (
+        {c: 0.0 for c in COLUMNS}
+        | {"family": fam, "variant": var, "level": level, "algorithm": algo}
+        | {"seed": seed, "run": f"{algo}-{seed}", "side": side, "opponent": "own"}
+        | {"success_rate": rate, "episodes": 100, "worst_of": ""}
+    )
+
+
 def _seeds_frame(side: str, rates: dict[str, list[float]]) -> pd.DataFrame:
     """Hand-made robustness rows: per algorithm, one seed per success rate, at the clean
     level, at obs_noise 0.5 (0.1 lower) and under the MAD attack at ε = 0.1 and 0.2."""
@@ -168,12 +178,7 @@ def _seeds_frame(side: str, rates: dict[str, list[float]]) -> pd.DataFrame:
         for seed, rate in enumerate(vals):
             for fam, var, level, drop in levels:
                 r = rate - drop
-                rows.append(
-                    {c: 0.0 for c in COLUMNS}
-                    | {"family": fam, "variant": var, "level": level, "algorithm": algo}
-                    | {"seed": seed, "run": f"{algo}-{seed}", "side": side, "opponent": "own"}
-                    | {"success_rate": r, "episodes": 100, "worst_of": ""}
-                )
+                rows.append(_row(side, algo, seed, fam, var, level, r))
     return pd.DataFrame(rows)[list(COLUMNS)]
 
 
@@ -277,12 +282,7 @@ def _change_frame(side: str, clean: dict[str, list[float]], drop: dict[str, floa
                 ("obs_noise", "", 0.5, moved),
                 ("shift", "obstacle_speed", 0.0, rate),
             ):
-                rows.append(
-                    {c: 0.0 for c in COLUMNS}
-                    | {"family": fam, "variant": var, "level": level, "algorithm": algo}
-                    | {"seed": seed, "run": f"{algo}-{seed}", "side": side, "opponent": "own"}
-                    | {"success_rate": r, "episodes": 100, "worst_of": ""}
-                )
+                rows.append(_row(side, algo, seed, fam, var, level, r))
     return pd.DataFrame(rows)[list(COLUMNS)]
 
 
