@@ -102,6 +102,26 @@ def test_training_table_has_the_papers_rows_and_right_numbers(tmp_path: Path) ->
     assert "Average return value of pursuers: IQM | 10.50 [10.00, 11.00] (n=2) |" in md
 
 
+def test_a_run_still_training_is_left_out_of_the_training_table_and_curves(
+    tmp_path: Path,
+) -> None:
+    """A ``--no-train`` look at a reproduction under way: seed 2's runs have the metrics of
+    their first 30 episodes but no DONE. Table 3 and the training curves read the finished
+    seeds alone — the half-way run neither enters a cell nor cuts the curves short."""
+    from pursuit.experiments.figures import _curves
+
+    _make_reproduction(tmp_path)
+    for p, e in exp_pairs("exp1"):
+        d = tmp_path / "runs" / run_name(p, e, 2)
+        d.mkdir()
+        _metrics(30, -500.0, 40.0, 0).to_csv(d / "metrics.csv", index=False)
+    r = tables.training_table(tmp_path, "exp1", [0, 1, 2], 0.2, 10).set_index(["row", "algo"])
+    assert json.loads(r.loc[("return_pursuers", "maddpg"), "seeds"]) == [0, 1]
+    assert r.loc[("return_pursuers", "maddpg"), "mean"] == pytest.approx(20.5)
+    curves = _curves(tmp_path, "exp1", [0, 1, 2], "return_pursuers", 10)
+    assert {a: c.shape for a, c in curves.items()} == {a: (2, 100) for a in curves}
+
+
 def test_eval_and_exp3_tables(tmp_path: Path) -> None:
     _make_reproduction(tmp_path)
     t6 = tables.eval_table(tmp_path, "exp4", [0, 1]).set_index(["row", "algo"])

@@ -14,7 +14,7 @@ from matplotlib.figure import Figure
 
 from pursuit.experiments import paper, stats
 from pursuit.experiments.grid import exp_pairs, run_name
-from pursuit.experiments.tables import read_metrics, seed_values
+from pursuit.experiments.tables import read_metrics, runs_of, seed_values
 
 COLORS = {"imddpg": "tab:green", "maddpg": "tab:orange", "a2maddpg": "tab:blue"}
 
@@ -24,11 +24,10 @@ def _curves(
 ) -> dict[str, np.ndarray]:
     """{algo: (n_seeds, n_episodes)} smoothed per-episode ``column`` (NaN-aware mean)."""
     res = {}
-    for p, e in exp_pairs(exp):
-        algo = p if exp == "exp1" else e
+    for algo, runs in runs_of(out, exp, seeds).items():  # finished runs only
         rows = []
-        for s in seeds:
-            m = read_metrics(out / "runs" / run_name(p, e, s))
+        for _, run in runs:
+            m = read_metrics(run)
             if m is None or not len(m):
                 continue
             if column == "return_all":

@@ -289,8 +289,8 @@ def changes_md(df: pd.DataFrame, pairs: Sequence[tuple[str, str]]) -> str:
         " its mean over seeds [95 % CI], and P(X > Y): the probability that the perturbation "
         "costs a seed of X less (or helps it more) than a seed of Y "
         f"({count['supported']} supported, {count['contradicted']} contradicted, "
-        f"{count['inconclusive']} inconclusive). A policy with little to lose (one that rarely "
-        "captures, or an evader rarely caught) gains here: read it beside the levels."
+        f"{count['inconclusive']} inconclusive). A policy with little to lose (pursuers that "
+        "rarely capture, an evader nearly always caught) gains here: read it beside the levels."
         + note
         + "\n\n"
         + "\n".join(lines)

@@ -19,7 +19,7 @@ from pursuit.errors import UsageError
 from pursuit.experiments import paper, stored
 from pursuit.experiments.grid import exp_pairs, run_name
 from pursuit.experiments.stats import estimates, fmt_ci
-from pursuit.training.runs import read_metrics
+from pursuit.training.runs import DONE, read_metrics
 
 ALGOS = paper.ALGOS
 
@@ -48,15 +48,17 @@ def training_stats(m: pd.DataFrame, window: float, smooth: int) -> dict[str, flo
     }
 
 
-def _runs_of(out: Path, exp: str, seeds: list[int]) -> dict[str, list[tuple[int, Path]]]:
-    """(seed, run folder) of each varied algorithm of exp1 / exp2, for the seeds that exist."""
+def runs_of(out: Path, exp: str, seeds: list[int]) -> dict[str, list[tuple[int, Path]]]:
+    """(seed, run folder) of each varied algorithm of exp1 / exp2, for the seeds whose run has
+    finished: a run still training (or stopped half-way) has the metrics of its first
+    episodes only, which are not what a training table or curve reports."""
     res: dict[str, list[tuple[int, Path]]] = {}
     for p, e in exp_pairs(exp):
         algo = p if exp == "exp1" else e
         res[algo] = [
             (s, out / "runs" / run_name(p, e, s))
             for s in seeds
-            if (out / "runs" / run_name(p, e, s) / "metrics.csv").is_file()
+            if (out / "runs" / run_name(p, e, s) / DONE).is_file()
         ]
     return res
 
@@ -104,7 +106,7 @@ def training_table(
     ref = paper.TABLE3 if exp == "exp1" else paper.TABLE4
     per_algo = {
         a: {s: training_stats(read_metrics(r), window, smooth) for s, r in runs}
-        for a, runs in _runs_of(out, exp, seeds).items()
+        for a, runs in runs_of(out, exp, seeds).items()
     }
     cells: list[Cell] = []
     for key, _label in paper.TRAINING_ROWS:
