@@ -137,8 +137,20 @@ def robust_values(
     df: pd.DataFrame, family: str, variant: str, level: float
 ) -> dict[str, list[float]]:
     """Per algorithm, the per-seed success rates of one perturbation level."""
-    sub = df[(df["family"] == family) & (df["variant"] == variant) & np.isclose(df["level"], level)]
+    sub = _level_rows(df, family, variant, level)
     return {a: g["success_rate"].astype(float).tolist() for a, g in sub.groupby("algorithm")}
+
+
+def _level_rows(df: pd.DataFrame, family: str, variant: str, level: float) -> pd.DataFrame:
+    """The rows of one perturbation level (one per run and opponent)."""
+    return df[
+        (df["family"] == family) & (df["variant"] == variant) & np.isclose(df["level"], level)
+    ]
+
+
+def _higher(df: pd.DataFrame) -> bool:
+    """Whether a higher success rate is better for the perturbed side (the pursuers')."""
+    return str(df["side"].iloc[0]) == "pursuers" if len(df) else True
 
 
 def robust_section(out: Path) -> str:
@@ -202,7 +214,7 @@ def robust_comparisons(
     """Per measure (the clean policy, each family's strongest level, the worst attack at each
     ε), P(X > Y) over seeds for each pair (X, Y) of ``pairs`` that has seeds on both sides;
     "better" is the perturbed side's: more captures for pursuers, fewer for evaders."""
-    higher = str(df["side"].iloc[0]) == "pursuers" if len(df) else True
+    higher = _higher(df)
     measures = _robust_measures(df)
     todo = [[(what, x, y, robust_values(df, *key)) for x, y in pairs] for what, key in measures]
     return [(what, got) for (what, _), got in zip(measures, _compare_groups(todo, higher))]
@@ -216,7 +228,7 @@ def robust_changes(
     difference is paired within the seed). A run without a clean row gives NaN (left out)."""
     key = ["run", "opponent"]
     clean = df[df["family"] == "clean"].drop_duplicates(key).set_index(key)["success_rate"]
-    sub = df[(df["family"] == family) & (df["variant"] == variant) & np.isclose(df["level"], level)]
+    sub = _level_rows(df, family, variant, level)
     out = {}
     for algo, g in sub.groupby("algorithm"):
         base = clean.astype(float).reindex(pd.MultiIndex.from_frame(g[key])).to_numpy()
@@ -237,7 +249,7 @@ def robust_change_comparisons(
     captures for pursuers, a smaller rise for evaders — for each pair with seeds on both
     sides. Measures that change no seed's success at all (a shift to the game as trained,
     such as ``obstacle_speed = 0``) are handed back apart, by name, not compared."""
-    higher = str(df["side"].iloc[0]) == "pursuers" if len(df) else True
+    higher = _higher(df)
     kept, same = [], []
     for what, key in _robust_measures(df):
         if key[0] == "clean":
@@ -262,7 +274,7 @@ def changes_md(df: pd.DataFrame, pairs: Sequence[tuple[str, str]]) -> str:
     algos = [a for a in (*paper.ALGOS, *sorted(have)) if a in have]
     algos = list(dict.fromkeys(algos))
     texts = iter(_texts([[100.0 * v for v in ch.get(a, [])] for _, ch, _ in rows for a in algos]))
-    higher = str(df["side"].iloc[0]) == "pursuers"
+    higher = _higher(df)
     comps = [c for _, _, got in rows for c in got]
     count = _verdicts(comps)
     head = [f"{LABEL.get(a, a)}: change (points)" for a in algos]
