@@ -2,6 +2,7 @@
 
 import json
 import math
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -118,8 +119,38 @@ def test_a_run_still_training_is_left_out_of_the_training_table_and_curves(
     r = tables.training_table(tmp_path, "exp1", [0, 1, 2], 0.2, 10).set_index(["row", "algo"])
     assert json.loads(r.loc[("return_pursuers", "maddpg"), "seeds"]) == [0, 1]
     assert r.loc[("return_pursuers", "maddpg"), "mean"] == pytest.approx(20.5)
-    curves = _curves(tmp_path, "exp1", [0, 1, 2], "return_pursuers", 10)
+    curves = _curves(tmp_path, "exp1", [0, 1, 2], ("return_pursuers",), 10)["return_pursuers"]
     assert {a: c.shape for a, c in curves.items()} == {a: (2, 100) for a in curves}
+
+
+def test_a_figure_reads_each_run_once_for_all_its_curves(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Figures 9-12 read each finished run's metrics once per figure (a paper-scale report
+    read 100 runs of 50,000 rows ten times), and each curve is what its column gives alone;
+    "all agents" is the 3v1 mean, (3·pursuers + evader) / 4."""
+    from pursuit.experiments import figures
+
+    _make_reproduction(tmp_path)
+    reads: list[str] = []
+    real = figures.read_metrics
+
+    def counting(run: Path, columns: Sequence[str] | None = None) -> pd.DataFrame | None:
+        reads.append(Path(run).name)
+        return real(run, columns)
+
+    monkeypatch.setattr(figures, "read_metrics", counting)
+    cols = ("return_all", "return_pursuers", "return_evaders")
+    together = figures._curves(tmp_path, "exp1", [0, 1], cols, 10)
+    assert len(reads) == 6 and len(set(reads)) == 6  # 3 learners x 2 seeds, once each
+    for col in cols:
+        alone = figures._curves(tmp_path, "exp1", [0, 1], (col,), 10)[col]
+        assert alone.keys() == together[col].keys() == {"imddpg", "maddpg", "a2maddpg"}
+        for algo, ys in alone.items():
+            np.testing.assert_array_equal(ys, together[col][algo])
+    # imddpg (k = 0): pursuers' return 10 + seed over the last 20 episodes, the evader's -v/2.
+    last = together["return_all"]["imddpg"][:, -1]
+    np.testing.assert_allclose(last, [0.625 * 10.0, 0.625 * 11.0])
 
 
 def test_eval_and_exp3_tables(tmp_path: Path) -> None:

@@ -4,6 +4,7 @@ curves, trajectories) and of the tables built from them."""
 from __future__ import annotations
 
 import warnings
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -19,26 +20,35 @@ from pursuit.experiments.tables import read_metrics, runs_of, seed_values
 COLORS = {"imddpg": "tab:green", "maddpg": "tab:orange", "a2maddpg": "tab:blue"}
 
 
+#: What each curve of Figures 9-12 reads from a run's metrics.csv.
+_NEEDS = {"return_all": ("return_pursuers", "return_evaders")}
+
+
 def _curves(
-    out: Path, exp: str, seeds: list[int], column: str, smooth: int
-) -> dict[str, np.ndarray]:
-    """{algo: (n_seeds, n_episodes)} smoothed per-episode ``column`` (NaN-aware mean)."""
-    res = {}
+    out: Path, exp: str, seeds: list[int], columns: Sequence[str], smooth: int
+) -> dict[str, dict[str, np.ndarray]]:
+    """{column: {algo: (n_seeds, n_episodes)}}: each of ``columns`` per episode, smoothed
+    (NaN-aware mean), reading each finished run's metrics once for all of them."""
+    needs = [c for col in columns for c in _NEEDS.get(col, (col,))]
+    res: dict[str, dict[str, np.ndarray]] = {col: {} for col in columns}
     for algo, runs in runs_of(out, exp, seeds).items():  # finished runs only
-        rows = []
+        rows: dict[str, list[np.ndarray]] = {col: [] for col in columns}
         for _, run in runs:
-            m = read_metrics(run)
+            m = read_metrics(run, needs)
             if m is None or not len(m):
                 continue
-            if column == "return_all":
-                n_p, n_e = 3, 1  # the paper's 3v1: mean over all agents
-                y = (n_p * m["return_pursuers"] + n_e * m["return_evaders"]) / (n_p + n_e)
-            else:
-                y = m[column]
-            rows.append(y.rolling(smooth, min_periods=max(1, smooth // 5)).mean().to_numpy())
-        if rows:
-            n = min(len(r) for r in rows)
-            res[algo] = np.stack([r[:n] for r in rows])
+            for col in columns:
+                if col == "return_all":
+                    n_p, n_e = 3, 1  # the paper's 3v1: mean over all agents
+                    y = (n_p * m["return_pursuers"] + n_e * m["return_evaders"]) / (n_p + n_e)
+                else:
+                    y = m[col]
+                smoothed = y.rolling(smooth, min_periods=max(1, smooth // 5)).mean()
+                rows[col].append(smoothed.to_numpy())
+        for col, got in rows.items():
+            if got:
+                n = min(len(r) for r in got)
+                res[col][algo] = np.stack([r[:n] for r in got])
     return res
 
 
@@ -71,12 +81,10 @@ def returns_figure(out: Path, exp: str, seeds: list[int], smooth: int) -> Figure
     """Fig 9 (exp1) / Fig 11 (exp2): average episode return of (a) all agents, (b) pursuers,
     (c) evaders, smoothed over ``smooth`` episodes."""
     fig, axes = _figure(3)
-    for ax, col, title in zip(
-        axes,
-        ("return_all", "return_pursuers", "return_evaders"),
-        ("(a) all agents", "(b) pursuers", "(c) evaders"),
-    ):
-        _band(ax, _curves(out, exp, seeds, col, smooth), "average return")
+    cols = ("return_all", "return_pursuers", "return_evaders")
+    curves = _curves(out, exp, seeds, cols, smooth)
+    for ax, col, title in zip(axes, cols, ("(a) all agents", "(b) pursuers", "(c) evaders")):
+        _band(ax, curves[col], "average return")
         ax.set_title(title)
     axes[0].legend(fontsize=8)
     num = 9 if exp == "exp1" else 11
@@ -90,9 +98,10 @@ def returns_figure(out: Path, exp: str, seeds: list[int], smooth: int) -> Figure
 def capture_figure(out: Path, exp: str, seeds: list[int], smooth: int) -> Figure:
     """Fig 10 (exp1) / Fig 12 (exp2): (a) earliest pursuit time, (b) capture events."""
     fig, axes = _figure(2, 4.8)
-    _band(axes[0], _curves(out, exp, seeds, "first_capture_step", smooth), "first capture step")
+    curves = _curves(out, exp, seeds, ("first_capture_step", "capture_events"), smooth)
+    _band(axes[0], curves["first_capture_step"], "first capture step")
     axes[0].set_title("(a) earliest pursuit time (episodes with a capture)")
-    _band(axes[1], _curves(out, exp, seeds, "capture_events", smooth), "capture events / episode")
+    _band(axes[1], curves["capture_events"], "capture events / episode")
     axes[1].set_title("(b) successful number of the pursuers")
     axes[0].legend(fontsize=8)
     num = 10 if exp == "exp1" else 12

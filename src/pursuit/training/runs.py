@@ -25,7 +25,7 @@ import json
 import os
 import shlex
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -464,12 +464,17 @@ class MetricsWriter:
         self.fh.close()
 
 
-def read_metrics(run_dir: Path | str) -> pd.DataFrame | None:
-    """A run's ``metrics.csv`` as a DataFrame (one row per episode), None if it has none."""
+def read_metrics(run_dir: Path | str, columns: Sequence[str] | None = None) -> pd.DataFrame | None:
+    """A run's ``metrics.csv`` as a DataFrame (one row per episode), None if it has none;
+    only ``columns`` when given (a paper-scale run has 50,000 rows: reading four of its
+    columns is several times faster than reading all)."""
     import pandas as pd
 
     path = Path(run_dir) / METRICS
-    return pd.read_csv(path, float_precision="round_trip") if path.is_file() else None
+    if not path.is_file():
+        return None
+    cols = None if columns is None else list(dict.fromkeys(columns))
+    return pd.read_csv(path, usecols=cols, float_precision="round_trip")
 
 
 # --------------------------------------------------------------------------- timing
