@@ -466,8 +466,7 @@ class MetricsWriter:
 
 def read_metrics(run_dir: Path | str, columns: Sequence[str] | None = None) -> pd.DataFrame | None:
     """A run's ``metrics.csv`` as a DataFrame (one row per episode), None if it has none;
-    only ``columns`` when given (a paper-scale run has 50,000 rows: reading four of its
-    columns is several times faster than reading all)."""
+    only ``columns`` (in the file's order) when given."""
     import pandas as pd
 
     path = Path(run_dir) / METRICS
