@@ -4,6 +4,7 @@ abbreviated, a clean stop is not an error, ``--config`` reads a pipe."""
 
 from __future__ import annotations
 
+import errno
 import os
 import threading
 from pathlib import Path
@@ -12,6 +13,7 @@ import pytest
 
 from pursuit.cli import main
 from pursuit.errors import Interrupted
+from pursuit.outputs import clash_message
 
 PLAY = ["--pursuers-from", "greedy", "--evaders-from", "flee"]
 QUICK = ["--episodes", "2", "--no-progress", "--out"]
@@ -45,6 +47,59 @@ def test_an_output_at_or_under_a_file_is_refused_before_any_work(
     assert "Traceback" not in err and "internal error" not in err
     assert out == ""  # refused before it evaluated, trained or printed anything
     assert afile.read_text() == "mine\n"
+
+
+@pytest.mark.parametrize("name", list(WRITERS))
+def test_an_output_in_a_folder_that_is_not_writable_is_refused_before_any_work(
+    name: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """No permission there, or a read-only file system: as root no mode bit denies a write,
+    so ``os.access`` is told to deny this one folder (and the folder's mode too, for a user
+    who is not root)."""
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    real = os.access
+    monkeypatch.setattr(os, "access", lambda p, mode, **kw: Path(p) != locked and real(p, mode))
+    locked.chmod(0o555)
+    try:
+        argv = [a.replace("OUT", str(locked / "new")) for a in WRITERS[name]]
+        assert main(argv) == 2
+        out, err = capsys.readouterr()
+        target = next(a for a in argv if a.startswith(str(locked)))
+        assert f"cannot write {target}: {locked} is not writable" in err
+        assert "Traceback" not in err and "internal error" not in err
+        assert out == ""  # refused before it evaluated, trained or printed anything
+        assert list(locked.iterdir()) == []
+    finally:
+        locked.chmod(0o755)
+
+
+@pytest.mark.parametrize(
+    "exc",
+    [
+        PermissionError(errno.EACCES, "Permission denied"),
+        OSError(errno.EROFS, "Read-only file system"),
+    ],
+)
+def test_a_write_denied_while_writing_an_output_is_bad_input_not_a_bug(
+    exc: OSError, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys
+) -> None:
+    """Denied where ``os.access`` had allowed it (a mount turned read-only meanwhile, a
+    file system that refuses its root): named with its reason, exit 2."""
+    target = tmp_path / "x.json"
+    exc.filename = str(target)
+
+    def denied(self: Path, *args: object, **kw: object) -> None:
+        raise exc
+
+    monkeypatch.setattr(Path, "write_text", denied)
+    argv = ["evaluate", *PLAY, "--episodes", "2", "--no-progress", "--json", str(target)]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert f"--json: cannot write {target}: {exc.strerror.lower()}" in err
+    assert "Traceback" not in err and "internal error" not in err
+    # about a path that is no output of the command: a bug, as before
+    assert clash_message(exc, {"--json": str(tmp_path / "other.json")}) is None
 
 
 def test_a_file_output_that_is_a_folder_is_refused(tmp_path: Path, capsys) -> None:

@@ -25,9 +25,9 @@ EXIT_MEANINGS: tuple[tuple[int, str], ...] = (
     (
         EXIT_USAGE,
         "bad input: configuration, command line, actions, unplaceable geometry, not enough "
-        "memory, an output path at or under a file, or onto a run's own files; an earlier "
-        "recording or drawing that rollout or render would replace; a run or reproduction "
-        "folder another process is writing; --resume on a folder with no run",
+        "memory, an output path at or under a file, not writable, or onto a run's own files; "
+        "an earlier recording or drawing that rollout or render would replace; a run or "
+        "reproduction folder another process is writing; --resume on a folder with no run",
     ),
     (
         EXIT_CHECKPOINT,

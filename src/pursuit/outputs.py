@@ -1,14 +1,16 @@
 """Output paths a command will create: refused before any work when they cannot be.
 
 Every command's output (``--out``, ``--json``, ``--run-dir``) is checked by the CLI before
-its handler starts (:func:`check_output`), and a ``FileExistsError`` or
-``NotADirectoryError`` met while creating one is reported the same way
-(:func:`clash_message`): "cannot write <path>: <part> is a file, not a folder", exit 2.
+its handler starts (:func:`check_output`): "cannot write <path>: <part> is a file, not a
+folder" (or "… is not writable": no permission, a read-only file system), exit 2. A
+``FileExistsError``, ``NotADirectoryError``, ``PermissionError`` or read-only file system
+met later while creating one is reported the same way (:func:`clash_message`).
 Imports nothing of pursuit but its errors.
 """
 
 from __future__ import annotations
 
+import errno
 import os
 from pathlib import Path
 from typing import Literal
@@ -49,17 +51,21 @@ def run_file(path: str | os.PathLike[str]) -> str | None:
 
 
 def blocking_part(path: str | os.PathLike[str], kind: Kind = "folder") -> str | None:
-    """Why ``path`` cannot be created as a ``kind``, or None when it can (as far as the
-    file system's shape goes: permissions are left to the write itself): ``path`` itself,
+    """Why ``path`` cannot be created as a ``kind``, or None when it can: ``path`` itself,
     or the nearest of its parents that exists, is a file where a folder must be — or, for
-    a file, ``path`` is a folder."""
+    a file, ``path`` is a folder — or that nearest part is not writable by this process
+    (``os.access``: its permissions, or a read-only file system)."""
     p = Path(path)
     for part in (p, *p.parents):
         if not os.path.lexists(part):
             continue
         if part == p and kind == "file":
-            return f"{part} is a folder, not a file" if part.is_dir() else None
-        return None if part.is_dir() else f"{part} is a file, not a folder"
+            if part.is_dir():
+                return f"{part} is a folder, not a file"
+            return None if os.access(part, os.W_OK) else f"{part} is not writable"
+        if not part.is_dir():
+            return f"{part} is a file, not a folder"
+        return None if os.access(part, os.W_OK | os.X_OK) else f"{part} is not writable"
     return None
 
 
@@ -80,15 +86,22 @@ def check_output(path: str | os.PathLike[str], flag: str, kind: Kind = "folder")
 
 def clash_message(exc: BaseException, outputs: dict[str, str]) -> str | None:
     """The one line for a ``FileExistsError``/``NotADirectoryError`` raised while creating
-    one of ``outputs`` (flag → path) or something under it; None when ``exc`` is about
-    another path (then it is not the user's input: a bug)."""
-    if not isinstance(exc, FileExistsError | NotADirectoryError) or exc.filename is None:
+    one of ``outputs`` (flag → path) or something under it, or a ``PermissionError`` or
+    read-only file system met there; None when ``exc`` is about another path (then it is
+    not the user's input: a bug)."""
+    denied = isinstance(exc, PermissionError) or getattr(exc, "errno", None) == errno.EROFS
+    clash = isinstance(exc, FileExistsError | NotADirectoryError)
+    filename = getattr(exc, "filename", None)
+    if not (clash or denied) or filename is None:
         return None
-    hit = Path(os.fsdecode(exc.filename))
+    hit = Path(os.fsdecode(filename))
     where = Path(os.path.abspath(hit))
     for flag, out in outputs.items():
         root = Path(os.path.abspath(out))
         if where == root or root in where.parents:
+            if denied:
+                strerror = getattr(exc, "strerror", None) or "not writable"
+                return f"{flag}: cannot write {hit}: {strerror.lower()}"
             why = blocking_part(hit) or f"{hit} exists and is not a folder"
             return f"{flag}: cannot write {hit}: {why}"
     return None

@@ -11,6 +11,7 @@ import pytest
 
 from pursuit import load_scenario
 from pursuit.cli import main
+from pursuit.policies import replay
 from pursuit.policies.evaluate import evaluate
 from pursuit.policies.replay import (
     SCALE,
@@ -205,6 +206,20 @@ def test_cli_bad_input_exit_2(
     err = capsys.readouterr().err
     assert needle in err and "Traceback" not in err
     assert not (tmp_path / "x.html").exists()
+
+
+def test_cli_a_page_name_without_html_is_refused_before_any_episode_is_played(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    def played(*args: object, **kw: object) -> None:
+        raise AssertionError("an episode was played before the page's name was checked")
+
+    monkeypatch.setattr(replay, "record_episodes", played)
+    out = tmp_path / "page.png"
+    assert main(["replay", "--pursuers-from", "greedy", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"--out: {str(out)!r}: expected an .html file name" in err
+    assert "Traceback" not in err and not out.exists()
 
 
 @pytest.mark.parametrize("command", ["replay", "render"])

@@ -260,6 +260,7 @@ def replay_players(
     """The ``replay`` command: record episodes of two players (None: greedy pursuers, a
     fleeing evader — as ``rollout`` and ``render``), or read ``trajectory.npz`` files, and
     write them as one HTML page; prints what it holds and where it went."""
+    out = _html_path(out)  # before any episode is played
     if trajectories:
         if pursuers is not None or evaders is not None:
             raise UsageError("replay: give --trajectory, or --pursuers-from/--evaders-from")
