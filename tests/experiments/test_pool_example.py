@@ -68,3 +68,37 @@ def test_one_folder_twice_or_no_reproduction_is_refused(tmp_path) -> None:
     (tmp_path / "reproduce.json").write_text('{"scale": "paper"}')
     with pytest.raises(SystemExit, match=r"no eval/robust/pursuers\.csv"):
         ex.main([paper, str(tmp_path)])
+
+
+def test_ablation_pools_the_variants_and_asks_their_questions(tmp_path, capsys) -> None:
+    ex = _example()
+    a, b = RESULTS / "paper", tmp_path / "b"
+    # a second folder: the recheck's learners, plus one sensitivity run of the state attack
+    # (tagged "_sig0.1_"), which is not the variant at its default strength
+    (b / "eval" / "robust").mkdir(parents=True)
+    (b / "reproduce.json").write_text('{"scale": "paper"}')
+    df = pd.read_csv(RESULTS / "paper-recheck" / "eval" / "robust" / "pursuers.csv")
+    sa = pd.read_csv(a / "eval" / "robust" / "pursuers.csv")
+    sa = sa[sa["run"] == "runs/p-a2maddpg-sa_e-maddpg_s0"].copy()
+    sa["run"] = "runs/p-a2maddpg-sa_e-maddpg_sig0.1_s0"
+    pd.concat([df, sa]).to_csv(b / "eval" / "robust" / "pursuers.csv", index=False)
+    assert ex.main([str(a), str(b), "--ablation"]) == 0
+    out = capsys.readouterr().out
+    seeds = (
+        "{'a2maddpg': 20, 'a2maddpg-al': 10, 'a2maddpg-sa': 10, 'maddpg': 20, 'maddpg-noise': 10}"
+    )
+    assert seeds in out
+    assert "imddpg" not in out
+    for x, y in ex.ABLATION_PAIRS:
+        assert f"| clean | {x} > {y} |" in out
+    # the state attack against plain noise: the committed folder's ten seeds of each
+    x = _seeds(a, "a2maddpg-sa", "obs_noise", 1.0)
+    y = _seeds(a, "maddpg-noise", "obs_noise", 1.0)
+    assert len(x) == len(y) == 10
+    (imp,) = stats.improvements([(np.asarray(x), np.asarray(y))])
+    want = (
+        f"| obs_noise 1 | a2maddpg-sa > maddpg-noise | {stats.fmt_ci(imp.p, imp.lo, imp.hi, 2)} |"
+    )
+    assert want in out
+    with pytest.raises(SystemExit, match="ablation trains pursuers only"):
+        ex.main([str(a), str(b), "--ablation", "--side", "evaders"])
