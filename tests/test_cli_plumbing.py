@@ -33,19 +33,27 @@ WRITERS = {
 }
 
 
+def _refused_before_any_work(
+    name: str, out: Path, blocked: Path, why: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """WRITERS[name] with its output at ``out`` exits 2, saying ``blocked`` ``why``, and
+    does nothing else."""
+    argv = [a.replace("OUT", str(out)) for a in WRITERS[name]]
+    assert main(argv) == 2
+    printed, err = capsys.readouterr()
+    target = next(a for a in argv if a.startswith(str(out)))
+    assert f"cannot write {target}: {blocked} {why}" in err
+    assert "Traceback" not in err and "internal error" not in err
+    assert printed == ""  # refused before it evaluated, trained or printed anything
+
+
 @pytest.mark.parametrize("name", list(WRITERS))
 def test_an_output_at_or_under_a_file_is_refused_before_any_work(
     name: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     afile = tmp_path / "afile"
     afile.write_text("mine\n")
-    argv = [a.replace("OUT", str(afile)) for a in WRITERS[name]]
-    assert main(argv) == 2
-    out, err = capsys.readouterr()
-    target = next(a for a in argv if a.startswith(str(afile)))
-    assert f"cannot write {target}: {afile} is a file, not a folder" in err
-    assert "Traceback" not in err and "internal error" not in err
-    assert out == ""  # refused before it evaluated, trained or printed anything
+    _refused_before_any_work(name, afile, afile, "is a file, not a folder", capsys)
     assert afile.read_text() == "mine\n"
 
 
@@ -62,13 +70,7 @@ def test_an_output_in_a_folder_that_is_not_writable_is_refused_before_any_work(
     monkeypatch.setattr(os, "access", lambda p, mode, **kw: Path(p) != locked and real(p, mode))
     locked.chmod(0o555)
     try:
-        argv = [a.replace("OUT", str(locked / "new")) for a in WRITERS[name]]
-        assert main(argv) == 2
-        out, err = capsys.readouterr()
-        target = next(a for a in argv if a.startswith(str(locked)))
-        assert f"cannot write {target}: {locked} is not writable" in err
-        assert "Traceback" not in err and "internal error" not in err
-        assert out == ""  # refused before it evaluated, trained or printed anything
+        _refused_before_any_work(name, locked / "new", locked, "is not writable", capsys)
         assert list(locked.iterdir()) == []
     finally:
         locked.chmod(0o755)
